@@ -1,0 +1,5 @@
+"""`heliid report` (placeholder until its stage lands)."""
+
+from heliid.cli._common import placeholder_command
+
+report = placeholder_command("report")

@@ -1,0 +1,132 @@
+"""The flight folder: heliid's canonical, documented artifact between the log stages and identification.
+
+A flight folder holds one Parquet file per stream (each at its own rate, with its original timestamps in
+the ``time`` column, seconds) plus ``flight.json``, the sidecar::
+
+    FLIGHT/
+      flight.json        {"format": "heliid.flight", "version": 1, "tables": {...}, "meta": {...},
+                          "segments": [...], "quality": [...]}
+      imu.parquet        time, p, q, r, ax, ay, az            (body axes, rad/s and m/s^2)
+      attitude.parquet   time, phi, theta, psi                (rad, 3-2-1 Euler angles)
+      gps.parquet        time, pos_n, pos_e, pos_d, vel_n, vel_e, vel_d   (m, m/s, NED)
+      actuators.parquet  time, delta_lat, delta_lon, delta_ped, delta_col (rad, what was commanded)
+      wind.parquet       time, wind_n, wind_e, wind_d         (m/s, anemometer; optional)
+      truth.parquet      simulator only: the true state at the logging rate
+      uniform.parquet    every canonical channel resampled (anti-aliased) onto one uniform grid, for
+                         identification; ``time`` is the grid, the original timestamps stay in the
+                         per-stream tables
+
+Channel names, units and frames are defined in ``logs_schema/channels.json``. Segments are dicts with at
+least ``kind`` ("sweep", "flight_mode", "manoeuvre", "gust", ...), ``t_start`` and ``t_end`` (s), plus
+kind-specific keys (sweep: ``axis``, ``f_min_hz``, ``f_max_hz``). Quality findings are dicts with
+``kind``, ``channel``/``table``, ``t_start``/``t_end`` where relevant, and ``message``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from heliid._io import atomic_directory, to_json_text
+from heliid.errors import ArtifactError
+
+FLIGHT_FORMAT = "heliid.flight"
+FLIGHT_VERSION = 1
+SIDECAR = "flight.json"
+
+
+@dataclass
+class Flight:
+    """One flight: tables by stream name, metadata, segments and data-quality findings.
+
+    ``tables`` maps a stream name (``imu``, ``attitude``, ``gps``, ``actuators``, ``wind``, ``truth``,
+    ``uniform``, or a source-specific name such as ``px4.vehicle_attitude.0``) to a DataFrame whose
+    ``time`` column is in seconds. ``meta`` carries provenance: source file and SHA-256, format, vehicle,
+    parameters, seed, manoeuvre description.
+    """
+
+    tables: dict[str, pd.DataFrame]
+    meta: dict[str, Any] = field(default_factory=dict)
+    segments: list[dict[str, Any]] = field(default_factory=list)
+    quality: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def uniform(self) -> pd.DataFrame:
+        """The time-aligned table on a uniform grid used by identification."""
+        if "uniform" not in self.tables:
+            raise ArtifactError("this flight has no uniform (resampled) table; import it with heliid import-log")
+        return self.tables["uniform"]
+
+    def segments_of(self, kind: str) -> list[dict[str, Any]]:
+        return [s for s in self.segments if s.get("kind") == kind]
+
+    def slice(self, t_start: float, t_end: float) -> "Flight":
+        """A new Flight with every table cut to t_start <= time <= t_end (segments clipped too)."""
+        tables = {
+            name: df[(df["time"] >= t_start) & (df["time"] <= t_end)].reset_index(drop=True)
+            for name, df in self.tables.items()
+        }
+        segs = [
+            {**s, "t_start": max(s["t_start"], t_start), "t_end": min(s["t_end"], t_end)}
+            for s in self.segments
+            if s.get("t_end", t_end) >= t_start and s.get("t_start", t_start) <= t_end
+        ]
+        return Flight(tables, dict(self.meta), segs, list(self.quality))
+
+
+def write_flight(flight: Flight, path: str | os.PathLike, overwrite: bool = True) -> Path:
+    """Write a flight folder atomically (Parquet per table + flight.json). Returns the folder path."""
+    path = Path(path)
+    for name in flight.tables:
+        if not name or "/" in name or name.startswith("."):
+            raise ArtifactError(f"table name {name!r} cannot be a file name", path)
+    with atomic_directory(path, overwrite=overwrite) as tmp:
+        tables_meta = {}
+        for name, df in flight.tables.items():
+            if "time" not in df.columns:
+                raise ArtifactError(f"table {name!r} has no 'time' column", path)
+            fname = f"{name}.parquet"
+            df.to_parquet(tmp / fname, index=False)
+            tables_meta[name] = {"file": fname, "rows": int(len(df)), "columns": [str(c) for c in df.columns]}
+        sidecar = {
+            "format": FLIGHT_FORMAT,
+            "version": FLIGHT_VERSION,
+            "tables": tables_meta,
+            "meta": flight.meta,
+            "segments": flight.segments,
+            "quality": flight.quality,
+        }
+        (tmp / SIDECAR).write_text(to_json_text(sidecar) + "\n", encoding="utf-8")
+    return path
+
+
+def read_flight(path: str | os.PathLike, tables: list[str] | None = None) -> Flight:
+    """Load a flight folder written by :func:`write_flight` (optionally only some tables)."""
+    path = Path(path)
+    side = path / SIDECAR
+    if not path.is_dir():
+        raise ArtifactError("not a flight folder (expected a folder with flight.json)", path)
+    if not side.is_file():
+        raise ArtifactError(f"no {SIDECAR} in this folder: not a heliid flight folder", path)
+    try:
+        sidecar = json.loads(side.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ArtifactError(f"damaged sidecar ({exc})", side) from None
+    if sidecar.get("format") != FLIGHT_FORMAT:
+        raise ArtifactError(f"format is {sidecar.get('format')!r}, expected {FLIGHT_FORMAT!r}", side)
+    if int(sidecar.get("version", 0)) > FLIGHT_VERSION:
+        raise ArtifactError(f"flight format version {sidecar['version']} is newer than this heliid reads", side)
+    out: dict[str, pd.DataFrame] = {}
+    for name, info in sidecar.get("tables", {}).items():
+        if tables is not None and name not in tables:
+            continue
+        f = path / info["file"]
+        if not f.is_file():
+            raise ArtifactError(f"table {name!r} listed in {SIDECAR} but its file is missing", f)
+        out[name] = pd.read_parquet(f)
+    return Flight(out, sidecar.get("meta", {}), sidecar.get("segments", []), sidecar.get("quality", []))
