@@ -45,15 +45,30 @@ _GROUP = struct.Struct("<32sdHHI")  # 48 bytes
 _CHANNEL = struct.Struct("<32s16sBB14x")  # 64 bytes
 _BLOCK_HEADER_SIZE = 24
 BLOCK_HEADER = np.dtype(
-    [("magic", "S4"), ("crc", "<u4"), ("seq", "<u4"), ("type", "<u2"), ("group", "<u2"),
-     ("count", "<u4"), ("payload", "<u4")]
+    [
+        ("magic", "S4"),
+        ("crc", "<u4"),
+        ("seq", "<u4"),
+        ("type", "<u2"),
+        ("group", "<u2"),
+        ("count", "<u4"),
+        ("payload", "<u4"),
+    ]
 )
 assert _FIXED.size == 64 and _GROUP.size == 48 and _CHANNEL.size == 64 and BLOCK_HEADER.itemsize == 24
 
 #: dtype code in the channel table -> numpy dtype (little-endian)
 DTYPES: dict[int, np.dtype] = {
-    1: np.dtype("<f8"), 2: np.dtype("<f4"), 3: np.dtype("<i8"), 4: np.dtype("<i4"), 5: np.dtype("<i2"),
-    6: np.dtype("i1"), 7: np.dtype("<u8"), 8: np.dtype("<u4"), 9: np.dtype("<u2"), 10: np.dtype("u1"),
+    1: np.dtype("<f8"),
+    2: np.dtype("<f4"),
+    3: np.dtype("<i8"),
+    4: np.dtype("<i4"),
+    5: np.dtype("<i2"),
+    6: np.dtype("i1"),
+    7: np.dtype("<u8"),
+    8: np.dtype("<u4"),
+    9: np.dtype("<u2"),
+    10: np.dtype("u1"),
     11: np.dtype("?"),
 }
 _CODES = {dt: code for code, dt in DTYPES.items()}
@@ -169,7 +184,9 @@ def write_onboard(
     extra_meta = dict(meta) if meta is not None else {k: v for k, v in fmeta.items() if k not in ("vehicle", "params")}
     tables = {k: v for k, v in tables.items() if k not in exclude}
     if block_size % SECTOR or not SECTOR <= block_size <= MAX_BLOCK_SIZE:
-        raise HeliidError(f"block_size {block_size} must be a multiple of {SECTOR} between {SECTOR} and {MAX_BLOCK_SIZE}")
+        raise HeliidError(
+            f"block_size {block_size} must be a multiple of {SECTOR} between {SECTOR} and {MAX_BLOCK_SIZE}"
+        )
 
     groups = []  # (name, rate, names, dtypes, record dtype, records)
     for name, df in tables.items():
@@ -182,7 +199,11 @@ def write_onboard(
                 src = np.dtype(df[c].dtype)
             except TypeError:
                 src = None
-            dt = None if src is None or src.kind not in "fiub" else (np.dtype("?") if src.kind == "b" else src.newbyteorder("<"))
+            dt = (
+                None
+                if src is None or src.kind not in "fiub"
+                else (np.dtype("?") if src.kind == "b" else src.newbyteorder("<"))
+            )
             if dt is None or dt not in _CODES:
                 raise HeliidError(f"table {name!r} column {c!r}: dtype {df[c].dtype} cannot go in an onboard log")
             fields.append((c, dt))
@@ -211,9 +232,9 @@ def write_onboard(
     if n_channels > 65535:
         raise HeliidError("too many channels for one onboard log")
     body = bytearray()
-    for gid, (name, rate, cols, dts, rec_dtype, _) in enumerate(groups):
+    for gid, (name, rate, cols, _dts, rec_dtype, _) in enumerate(groups):
         body += _GROUP.pack(_pad_name(name, 32, "table name"), rate, gid, len(cols), rec_dtype.itemsize)
-    for gid, (name, _, cols, dts, _, _) in enumerate(groups):
+    for gid, (_name, _, cols, dts, _, _) in enumerate(groups):
         units = _units_for(cols)
         for c, dt in zip(cols, dts):
             unit = units[c].encode("utf-8")[:16].ljust(16, b"\0")
@@ -221,8 +242,19 @@ def write_onboard(
     body += vehicle_bytes + params_bytes
     header_used = _FIXED.size + len(body) + 4
     header_size = int(math.ceil(header_used / SECTOR) * SECTOR)
-    fixed = _FIXED.pack(MAGIC, FORMAT_VERSION, 0, block_size, header_size, header_used, len(groups), n_channels,
-                        len(vehicle_bytes), len(params_bytes), float(fmeta.get("start_unix_s", 0.0) or 0.0))
+    fixed = _FIXED.pack(
+        MAGIC,
+        FORMAT_VERSION,
+        0,
+        block_size,
+        header_size,
+        header_used,
+        len(groups),
+        n_channels,
+        len(vehicle_bytes),
+        len(params_bytes),
+        float(fmeta.get("start_unix_s", 0.0) or 0.0),
+    )
     head = fixed + bytes(body)
     head += struct.pack("<I", zlib.crc32(head))
     head = head.ljust(header_size, b"\0")
@@ -250,7 +282,7 @@ def write_onboard(
         f.write(head)
         chunk = max(1, (8 << 20) // block_size)
         for start in range(0, len(order), chunk):
-            sel = order[start:start + chunk]
+            sel = order[start : start + chunk]
             buf = np.zeros((len(sel), block_size), dtype=np.uint8)
             hdr = buf[:, :_BLOCK_HEADER_SIZE].copy().view(BLOCK_HEADER).reshape(-1)
             hdr["magic"] = BLOCK_MAGIC
@@ -260,16 +292,24 @@ def write_onboard(
                 if gid < 0:
                     _, payload, n = events[k]
                     hdr[row]["type"], hdr[row]["group"], hdr[row]["count"], hdr[row]["payload"] = (
-                        BLOCK_EVENTS, 0, n, len(payload))
-                    buf[row, _BLOCK_HEADER_SIZE:_BLOCK_HEADER_SIZE + len(payload)] = np.frombuffer(payload, np.uint8)
+                        BLOCK_EVENTS,
+                        0,
+                        n,
+                        len(payload),
+                    )
+                    buf[row, _BLOCK_HEADER_SIZE : _BLOCK_HEADER_SIZE + len(payload)] = np.frombuffer(payload, np.uint8)
                     continue
                 rec_dtype, recs = groups[gid][4], groups[gid][5]
                 cap = payload_cap // rec_dtype.itemsize
-                part = recs[k * cap:(k + 1) * cap]
+                part = recs[k * cap : (k + 1) * cap]
                 nbytes = len(part) * rec_dtype.itemsize
                 hdr[row]["type"], hdr[row]["group"], hdr[row]["count"], hdr[row]["payload"] = (
-                    BLOCK_DATA, gid, len(part), nbytes)
-                buf[row, _BLOCK_HEADER_SIZE:_BLOCK_HEADER_SIZE + nbytes] = part.view(np.uint8)
+                    BLOCK_DATA,
+                    gid,
+                    len(part),
+                    nbytes,
+                )
+                buf[row, _BLOCK_HEADER_SIZE : _BLOCK_HEADER_SIZE + nbytes] = part.view(np.uint8)
             buf[:, :_BLOCK_HEADER_SIZE] = hdr.view(np.uint8).reshape(len(sel), _BLOCK_HEADER_SIZE)
             crc_col = buf[:, 4:8].view("<u4").reshape(-1)
             for row in range(len(sel)):
@@ -291,25 +331,39 @@ def _name(raw: bytes, what: str, path: str) -> str:
 def _parse_header(buf: memoryview, size: int, path: str) -> dict[str, Any]:
     if size < _FIXED.size:
         raise LogFormatError(f"file is {size} bytes, too short for an onboard log header", path)
-    (magic, version, _flags, block_size, header_size, header_used, n_groups, n_channels, vehicle_len, params_len,
-     start_unix) = _FIXED.unpack_from(buf, 0)
+    (
+        magic,
+        version,
+        _flags,
+        block_size,
+        header_size,
+        header_used,
+        n_groups,
+        n_channels,
+        vehicle_len,
+        params_len,
+        start_unix,
+    ) = _FIXED.unpack_from(buf, 0)
     if magic != MAGIC:
         raise LogFormatError("not an onboard log (bad magic)", path, "byte 0")
     if version > FORMAT_VERSION or version == 0:
-        raise LogFormatError(f"onboard format version {version} is not one this heliid reads (<= {FORMAT_VERSION})",
-                             path, "byte 12")
+        raise LogFormatError(
+            f"onboard format version {version} is not one this heliid reads (<= {FORMAT_VERSION})", path, "byte 12"
+        )
     expected_used = _FIXED.size + n_groups * _GROUP.size + n_channels * _CHANNEL.size + vehicle_len + params_len + 4
     if header_used != expected_used or header_used > min(header_size, MAX_HEADER_SIZE):
         raise LogFormatError("header lengths are inconsistent: header damaged", path, "byte 24")
     if header_size % SECTOR or block_size % SECTOR or not SECTOR <= block_size <= MAX_BLOCK_SIZE:
         raise LogFormatError("header or block size is not a valid multiple of 512: header damaged", path, "byte 16")
     if header_size > size:
-        raise LogFormatError(f"file ends inside the header ({size} of {header_size} bytes): nothing to read",
-                             path, f"byte {size}")
+        raise LogFormatError(
+            f"file ends inside the header ({size} of {header_size} bytes): nothing to read", path, f"byte {size}"
+        )
     (crc,) = struct.unpack_from("<I", buf, header_used - 4)
     if zlib.crc32(buf[: header_used - 4]) != crc:
-        raise LogFormatError("header CRC mismatch: header damaged, the log cannot be decoded", path,
-                             f"bytes 0-{header_used}")
+        raise LogFormatError(
+            "header CRC mismatch: header damaged, the log cannot be decoded", path, f"bytes 0-{header_used}"
+        )
     pos = _FIXED.size
     groups = []
     for gid in range(n_groups):
@@ -317,8 +371,16 @@ def _parse_header(buf: memoryview, size: int, path: str) -> dict[str, Any]:
         pos += _GROUP.size
         if gid_stored != gid:
             raise LogFormatError("rate-group table out of order", path, f"byte {pos - _GROUP.size}")
-        groups.append({"name": _name(gname, "table name", path), "rate_hz": rate, "record_size": rec_size,
-                       "channels": [], "units": {}, "n_channels": n_chan})
+        groups.append(
+            {
+                "name": _name(gname, "table name", path),
+                "rate_hz": rate,
+                "record_size": rec_size,
+                "channels": [],
+                "units": {},
+                "n_channels": n_chan,
+            }
+        )
     for _ in range(n_channels):
         cname, unit, code, gid = _CHANNEL.unpack_from(buf, pos)
         if code not in DTYPES or gid >= n_groups:
@@ -327,10 +389,10 @@ def _parse_header(buf: memoryview, size: int, path: str) -> dict[str, Any]:
         groups[gid]["channels"].append((c, DTYPES[code]))
         groups[gid]["units"][c] = _name(unit, "unit", path)
         pos += _CHANNEL.size
-    vehicle = _name(bytes(buf[pos:pos + vehicle_len]), "vehicle name", path)
+    vehicle = _name(bytes(buf[pos : pos + vehicle_len]), "vehicle name", path)
     pos += vehicle_len
     try:
-        pblock = json.loads(bytes(buf[pos:pos + params_len]).decode("utf-8")) if params_len else {}
+        pblock = json.loads(bytes(buf[pos : pos + params_len]).decode("utf-8")) if params_len else {}
     except (UnicodeDecodeError, json.JSONDecodeError):
         raise LogFormatError("parameter block is not JSON", path, f"byte {pos}") from None
     if not isinstance(pblock, dict):
@@ -344,9 +406,16 @@ def _parse_header(buf: memoryview, size: int, path: str) -> dict[str, Any]:
         g["dtype"] = np.dtype([("time", "<f8")] + g["channels"])
         if g["dtype"].itemsize != g["record_size"] or _BLOCK_HEADER_SIZE + g["record_size"] > block_size:
             raise LogFormatError(f"table {g['name']!r}: record size does not match its channels", path, "header")
-    return {"version": version, "block_size": block_size, "header_size": header_size, "groups": groups,
-            "vehicle": vehicle, "params": pblock.get("parameters", {}), "meta": pblock.get("meta", {}),
-            "start_unix_s": start_unix}
+    return {
+        "version": version,
+        "block_size": block_size,
+        "header_size": header_size,
+        "groups": groups,
+        "vehicle": vehicle,
+        "params": pblock.get("parameters", {}),
+        "meta": pblock.get("meta", {}),
+        "start_unix_s": start_unix,
+    }
 
 
 def read_onboard(path: str | os.PathLike, verify_crc: bool = True) -> OnboardLog:
@@ -381,8 +450,19 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
     finally:
         buf.release()
     bs, hs, groups = h["block_size"], h["header_size"], h["groups"]
-    log = OnboardLog({}, h["vehicle"], h["params"], h["meta"], [], {g["name"]: g["rate_hz"] for g in groups},
-                     {g["name"]: g["units"] for g in groups}, [], h["version"], bs, hs)
+    log = OnboardLog(
+        {},
+        h["vehicle"],
+        h["params"],
+        h["meta"],
+        [],
+        {g["name"]: g["rate_hz"] for g in groups},
+        {g["name"]: g["units"] for g in groups},
+        [],
+        h["version"],
+        bs,
+        hs,
+    )
     nblk = (size - hs) // bs
     tail = (size - hs) - nblk * bs
     if tail:
@@ -401,15 +481,18 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
     gidx = np.where(hdr["group"] < n_groups, hdr["group"], n_groups).astype(np.int64)
     is_data = (hdr["type"] == BLOCK_DATA) & (hdr["group"] < n_groups)
     is_events = hdr["type"] == BLOCK_EVENTS
-    ok_layout = np.where(is_data, (hdr["count"] <= caps[gidx]) & (hdr["payload"] == hdr["count"] * rsz[gidx]),
-                         is_events & (hdr["payload"] <= bs - _BLOCK_HEADER_SIZE))
+    ok_layout = np.where(
+        is_data,
+        (hdr["count"] <= caps[gidx]) & (hdr["payload"] == hdr["count"] * rsz[gidx]),
+        is_events & (hdr["payload"] <= bs - _BLOCK_HEADER_SIZE),
+    )
     ok = (hdr["magic"] == BLOCK_MAGIC) & ok_layout
     reason = np.where(hdr["magic"] != BLOCK_MAGIC, "bad block header", "impossible block header")
     reason = reason.astype(object)
     if verify_crc:
         for i in np.flatnonzero(ok):
             o = int(offsets[i])
-            if zlib.crc32(mm[o + 8:o + bs]) != int(hdr["crc"][i]):
+            if zlib.crc32(mm[o + 8 : o + bs]) != int(hdr["crc"][i]):
                 ok[i] = False
                 reason[i] = "CRC mismatch"
     # all-zero blocks after the last good block are pre-allocated, never-written space, not data loss
@@ -436,13 +519,15 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
         counts = hdr["count"][idx].astype(np.int64)
         cols: dict[str, np.ndarray] = {}
         if nblk and cap:
-            recs = np.ndarray((nblk, cap), dtype=dt, buffer=mm, offset=hs + _BLOCK_HEADER_SIZE, strides=(bs, dt.itemsize))
+            recs = np.ndarray(
+                (nblk, cap), dtype=dt, buffer=mm, offset=hs + _BLOCK_HEADER_SIZE, strides=(bs, dt.itemsize)
+            )
             full = bool(np.all(counts == cap))
             contiguous = len(idx) > 0 and idx[-1] - idx[0] + 1 == len(idx)
             mask = None if full else (np.arange(cap)[None, :] < counts[:, None])
             for name in dt.names:
                 if contiguous:
-                    block = recs[idx[0]:idx[-1] + 1][name]  # a view of the map: the copy happens below, once
+                    block = recs[idx[0] : idx[-1] + 1][name]  # a view of the map: the copy happens below, once
                 else:
                     block = recs[name][idx]
                 cols[name] = np.ascontiguousarray(block).reshape(-1) if full else block[mask]
@@ -461,7 +546,7 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
     # events (segments): JSON lines, one object per line
     for i in good[is_events[good]]:
         o = int(offsets[i])
-        payload = bytes(mm[o + _BLOCK_HEADER_SIZE:o + _BLOCK_HEADER_SIZE + int(hdr["payload"][i])])
+        payload = bytes(mm[o + _BLOCK_HEADER_SIZE : o + _BLOCK_HEADER_SIZE + int(hdr["payload"][i])])
         for line in payload.split(b"\n"):
             if not line.strip():
                 continue
@@ -478,11 +563,15 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
         jumps = np.flatnonzero(np.diff(seq) > 1)
         for j in jumps:
             lost_n = int(seq[j + 1] - seq[j] - 1)
-            n_bad_between = int(bad[good[j] + 1:good[j + 1]].sum()) if good[j + 1] > good[j] else 0
+            n_bad_between = int(bad[good[j] + 1 : good[j + 1]].sum()) if good[j + 1] > good[j] else 0
             if lost_n > n_bad_between:
-                _lost(log, path, f"byte {int(offsets[good[j + 1]])}",
-                      f"block sequence jumps from {int(seq[j])} to {int(seq[j + 1])}: "
-                      f"{lost_n - n_bad_between} block(s) were never written (logger overrun or lost writes)")
+                _lost(
+                    log,
+                    path,
+                    f"byte {int(offsets[good[j + 1]])}",
+                    f"block sequence jumps from {int(seq[j])} to {int(seq[j + 1])}: "
+                    f"{lost_n - n_bad_between} block(s) were never written (logger overrun or lost writes)",
+                )
     return log
 
 
@@ -505,10 +594,21 @@ def _report_bad_blocks(log, path, bad, reason, hdr, offsets, groups, good, is_da
             n_claimed = int(sum(int(hdr["count"][i]) for i in run if claimable[i] and int(hdr["group"][i]) == gid))
             ta = t1.get(int(before[-1])) if len(before) else None
             tb = t0.get(int(after[0])) if len(after) else None
-            span = (f"between t={ta:.6g} s and t={tb:.6g} s" if ta is not None and tb is not None
-                    else f"after t={ta:.6g} s" if ta is not None else f"before t={tb:.6g} s" if tb is not None else "")
+            span = (
+                f"between t={ta:.6g} s and t={tb:.6g} s"
+                if ta is not None and tb is not None
+                else f"after t={ta:.6g} s"
+                if ta is not None
+                else f"before t={tb:.6g} s"
+                if tb is not None
+                else ""
+            )
             lost.append(f"probably {n_claimed} samples of {groups[gid]['name']!r} {span}".rstrip())
         what = "; ".join(lost) if lost else "samples of unknown tables"
         end = int(offsets[b]) + log.block_size
-        _lost(log, path, f"bytes {int(offsets[a])}-{end}",
-              f"{len(run)} damaged block(s) skipped ({', '.join(reasons)}); lost: {what}")
+        _lost(
+            log,
+            path,
+            f"bytes {int(offsets[a])}-{end}",
+            f"{len(run)} damaged block(s) skipped ({', '.join(reasons)}); lost: {what}",
+        )

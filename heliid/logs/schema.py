@@ -17,7 +17,16 @@ from typing import Any
 
 from heliid.errors import HeliidError
 
-__all__ = ["schema_dir", "Channel", "channels", "channel", "canonical_names", "table_of", "list_profiles", "load_profile"]
+__all__ = [
+    "schema_dir",
+    "Channel",
+    "channels",
+    "channel",
+    "canonical_names",
+    "table_of",
+    "list_profiles",
+    "load_profile",
+]
 
 
 @dataclass(frozen=True)

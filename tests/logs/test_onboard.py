@@ -12,23 +12,35 @@ import zlib
 import numpy as np
 import pandas as pd
 import pytest
+from logs_synth import make_tables
 
 from heliid.errors import DataLossWarning, HeliidError, LogFormatError
 from heliid.logs import Flight, read_onboard, write_onboard
 from heliid.logs.readers import detect_format, read_log
 
-from logs_synth import make_tables
-
-DTYPE_CODES = {1: "<f8", 2: "<f4", 3: "<i8", 4: "<i4", 5: "<i2", 6: "i1", 7: "<u8", 8: "<u4", 9: "<u2", 10: "u1",
-               11: "?"}
+DTYPE_CODES = {
+    1: "<f8",
+    2: "<f4",
+    3: "<i8",
+    4: "<i4",
+    5: "<i2",
+    6: "i1",
+    7: "<u8",
+    8: "<u4",
+    9: "<u2",
+    10: "u1",
+    11: "?",
+}
 
 
 def spec_decode(data: bytes):
     """An independent, per-sample decoder written from logs_schema/onboard-format.md (the test oracle)."""
     assert data[:12] == b"\x89HELILOG\r\n\x1a\n"
-    version, flags, block_size, header_size, header_used, ng, nc, vlen, plen = struct.unpack_from("<HHIIIHHII", data, 12)
+    version, flags, block_size, header_size, header_used, ng, nc, vlen, plen = struct.unpack_from(
+        "<HHIIIHHII", data, 12
+    )
     assert version == 1 and header_size % 512 == 0 and block_size % 512 == 0
-    assert struct.unpack_from("<I", data, header_used - 4)[0] == zlib.crc32(data[:header_used - 4])
+    assert struct.unpack_from("<I", data, header_used - 4)[0] == zlib.crc32(data[: header_used - 4])
     pos, groups = 64, []
     for _ in range(ng):
         name, rate, gid, nch, rsize = struct.unpack_from("<32sdHHI", data, pos)
@@ -38,27 +50,43 @@ def spec_decode(data: bytes):
         name, unit, code, gid = struct.unpack_from("<32s16sBB", data, pos)
         groups[gid]["cols"].append((name.rstrip(b"\0").decode(), DTYPE_CODES[code]))
         pos += 64
-    vehicle = data[pos:pos + vlen].decode()
-    params = json.loads(data[pos + vlen:pos + vlen + plen])
+    vehicle = data[pos : pos + vlen].decode()
+    params = json.loads(data[pos + vlen : pos + vlen + plen])
     rows = {g["name"]: [] for g in groups}
     events = []
     off = header_size
     while off + block_size <= len(data):
         magic, crc, seq, btype, gid, count, plen_b = struct.unpack_from("<4sIIHHII", data, off)
-        assert magic == b"HBLK" and crc == zlib.crc32(data[off + 8:off + block_size])
+        assert magic == b"HBLK" and crc == zlib.crc32(data[off + 8 : off + block_size])
         p = off + 24
         if btype == 1:
             g = groups[gid]
-            fmt = "<" + "".join({"<f8": "d", "<f4": "f", "<i8": "q", "<i4": "i", "<i2": "h", "i1": "b", "<u8": "Q",
-                                 "<u4": "I", "<u2": "H", "u1": "B", "?": "?"}[d] for _, d in g["cols"])
+            fmt = "<" + "".join(
+                {
+                    "<f8": "d",
+                    "<f4": "f",
+                    "<i8": "q",
+                    "<i4": "i",
+                    "<i2": "h",
+                    "i1": "b",
+                    "<u8": "Q",
+                    "<u4": "I",
+                    "<u2": "H",
+                    "u1": "B",
+                    "?": "?",
+                }[d]
+                for _, d in g["cols"]
+            )
             assert struct.calcsize(fmt) == g["rsize"] and plen_b == count * g["rsize"]
             for k in range(count):
                 rows[g["name"]].append(struct.unpack_from(fmt, data, p + k * g["rsize"]))
         elif btype == 2:
-            events += [json.loads(line) for line in data[p:p + plen_b].decode().splitlines() if line]
+            events += [json.loads(line) for line in data[p : p + plen_b].decode().splitlines() if line]
         off += block_size
-    frames = {g["name"]: pd.DataFrame.from_records(rows[g["name"]], columns=[c for c, _ in g["cols"]])
-              .astype(dict(g["cols"])) for g in groups}
+    frames = {
+        g["name"]: pd.DataFrame.from_records(rows[g["name"]], columns=[c for c, _ in g["cols"]]).astype(dict(g["cols"]))
+        for g in groups
+    }
     return frames, vehicle, params, events
 
 
@@ -75,8 +103,9 @@ def test_round_trip_bit_exact_and_matches_spec(tmp_path, tables):
     tables["imu"].loc[4, "q"] = np.inf
     tables["imu"].loc[5, "r"] = -0.0
     segs = [{"kind": "sweep", "t_start": 0.5, "t_end": 3.0, "axis": "delta_lat", "f_min_hz": 0.3, "f_max_hz": 12.0}]
-    path = write_onboard(Flight(tables, {"vehicle": "trex-700", "params": {"mass": 8.2, "name": "x"}}, segs),
-                         tmp_path / "f.hlog")
+    path = write_onboard(
+        Flight(tables, {"vehicle": "trex-700", "params": {"mass": 8.2, "name": "x"}}, segs), tmp_path / "f.hlog"
+    )
     log = read_onboard(path)
     assert log.vehicle == "trex-700" and log.params == {"mass": 8.2, "name": "x"} and log.segments == segs
     assert not log.warnings
@@ -116,7 +145,9 @@ def test_damaged_block_costs_only_that_block(tmp_path, tables):
     bad = bytearray(data)
     bad[off + 100] ^= 0x55
     (tmp_path / "bad.hlog").write_bytes(bytes(bad))
-    with pytest.warns(DataLossWarning, match=rf"bytes {off}-{off + bs}: 1 damaged block.*CRC mismatch.*{count} samples"):
+    with pytest.warns(
+        DataLossWarning, match=rf"bytes {off}-{off + bs}: 1 damaged block.*CRC mismatch.*{count} samples"
+    ):
         log = read_onboard(tmp_path / "bad.hlog")
     frames, *_ = spec_decode(data)
     lost_name = list(tables)[gid]
@@ -159,7 +190,7 @@ def test_preallocated_zero_tail_is_not_data_loss(tmp_path, tables):
 def test_missing_blocks_in_sequence_are_reported(tmp_path, tables):
     path = write_onboard(tables, tmp_path / "f.hlog")
     data, hs, bs = _blocks(path)
-    dropped = data[: hs + 3 * bs] + data[hs + 5 * bs:]
+    dropped = data[: hs + 3 * bs] + data[hs + 5 * bs :]
     (tmp_path / "d.hlog").write_bytes(dropped)
     with pytest.warns(DataLossWarning, match="sequence jumps from 2 to 5: 2 block"):
         read_onboard(tmp_path / "d.hlog")
@@ -209,7 +240,7 @@ def test_block_header_lies_are_skipped(tmp_path, tables):
     bad = bytearray(data)
     off = hs + 2 * bs
     struct.pack_into("<I", bad, off + 16, 10**9)
-    struct.pack_into("<I", bad, off + 4, zlib.crc32(bytes(bad[off + 8: off + bs])))
+    struct.pack_into("<I", bad, off + 4, zlib.crc32(bytes(bad[off + 8 : off + bs])))
     (tmp_path / "l.hlog").write_bytes(bytes(bad))
     with pytest.warns(DataLossWarning, match="impossible block header"):
         log = read_onboard(tmp_path / "l.hlog")
