@@ -1,0 +1,320 @@
+"""The nonlinear right-hand side of the paper's helicopter (eqs. 1-17, as ERRATA corrects them), compiled.
+
+``rhs(x, u, wind_ned, pvec, xdot)`` writes dx/dt of the 23-state vector (``STATE_NAMES``) for absolute
+controls ``u = [delta_lat, delta_lon, delta_ped, delta_col]`` (rad), the air's NED velocity ``wind_ned``
+(m/s) and ``pvec = HelicopterParams.to_vector()``. It is a pure function: scalar math, no allocation.
+``rhs_body_wind`` takes body-axis wind instead (the E' inputs of eq. 18). ``outputs`` /
+``rhs_outputs`` also give thrust, induced velocity, torque, tail thrust, specific force, hub height
+(``OUTPUT_NAMES``).
+
+Conventions (docs/architecture.md): body x fwd, y right, z down; NED; 3-2-1 Euler angles; a_s > 0 tilts the
+tip-path plane aft, b_s > 0 right; w and induced velocity positive down; rotor_sense = +1 is clockwise
+seen from above (reaction torque nose-left, tail thrust toward -y in trim).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from heliid.model import params as P
+from heliid.model.states import N_OUTPUTS, N_STATES
+
+__all__ = ["rhs", "rhs_body_wind", "outputs", "rhs_outputs", "inflow_solve", "ground_effect_factor"]
+
+NEWTON_TOL = 1e-10     # m/s: |delta v_i| at which the inflow Newton iteration stops (ERRATA eq. 8)
+NEWTON_MAXIT = 40
+Z_HUB_MIN_R = 0.2      # hub heights below 0.2 R are treated as 0.2 R (keeps ground effect finite in a crash)
+
+
+@njit(cache=True)
+def inflow_solve(c0, mu2, w_r, K, two_rho_A, k_ge):  # pragma: no cover - compiled
+    """Thrust and momentum inflow solved together (eq. 8 as ERRATA corrects it), Newton to |dv| < 1e-10.
+
+    Blade element: ``T = K (c0 - k_ge v)`` with ``c0 = w_r + (2/3) Omega R theta_col``; momentum:
+    ``v sqrt(mu2 + (w_r - v)^2) = T / (2 rho A)``, which is ERRATA's
+    ``v^2 = sqrt((v_hat^2/2)^2 + (T/(2 rho A))^2) - v_hat^2/2`` with ``v_hat^2 = mu2 + w_r (w_r - 2 v)``
+    (v carries the sign of T). ``k_ge`` scales the induced velocity at the disc for ground effect.
+    Returns (T, v) with v the out-of-ground-effect momentum inflow; the disc sees ``k_ge v``.
+    """
+    kk = K * k_ge / two_rho_A
+    cc = K * c0 / two_rho_A
+    # start from the hover quadratic v|v| + kk v - cc = 0 (exact for mu2 = w_r = 0)
+    v = 0.5 * (-kk + math.sqrt(kk * kk + 4.0 * abs(cc)))
+    if cc < 0.0:
+        v = -v
+    for _ in range(NEWTON_MAXIT):
+        d = w_r - v
+        s = math.sqrt(mu2 + d * d + 1e-14)
+        g = v * s - cc + kk * v
+        dg = s - v * d / s + kk
+        if dg < 0.05 * kk:          # vortex-ring region: keep the step finite
+            dg = 0.05 * kk
+        dv = g / dg
+        if dv > 5.0:
+            dv = 5.0
+        elif dv < -5.0:
+            dv = -5.0
+        v -= dv
+        if abs(dv) < NEWTON_TOL:
+            break
+    return K * (c0 - k_ge * v), v
+
+
+@njit(cache=True)
+def ground_effect_factor(z_hub, R, ge_scale):  # pragma: no cover - compiled
+    """Induced-velocity (= induced-power) factor at hub height z_hub (m): Hayden's fit, normalised to 1 far up.
+
+    ``k_H = 0.9926 / (0.9926 + 0.03794 (2R/z)^2)`` (Hayden's 1/(0.9926 + 0.03794 (2R/z)^2) divided by its
+    limit 1/0.9926 so that k -> 1 out of ground effect); finite down to skids on the ground; z is floored at
+    0.2 R. ``k = 1 - ge_scale (1 - k_H)``: ge_scale = 0 switches ground effect off, 1 is Hayden's fit.
+    """
+    z = max(z_hub, Z_HUB_MIN_R * R)
+    q = 2.0 * R / z
+    kh = 0.9926 / (0.9926 + 0.03794 * q * q)
+    return 1.0 - ge_scale * (1.0 - kh)
+
+
+@njit(cache=True)
+def _clip(x, lo, hi):  # pragma: no cover - compiled
+    return lo if x < lo else (hi if x > hi else x)
+
+
+@njit(cache=True)
+def _servo(pos, rate, cmd, lo, hi, rmax, wn, zeta, order, xdot, i_pos, i_rate):  # pragma: no cover
+    """Servo with position and rate limits: second order (wn, zeta) or first order (pole at wn)."""
+    cmd = _clip(cmd, lo, hi)
+    if order == 2:
+        acc = wn * wn * (cmd - pos) - 2.0 * zeta * wn * rate
+        if (rate >= rmax and acc > 0.0) or (rate <= -rmax and acc < 0.0):
+            acc = 0.0                            # rate limit: the rate state cannot grow past rmax
+        pdot = _clip(rate, -rmax, rmax)
+    else:
+        pdot = _clip(wn * (cmd - pos), -rmax, rmax)
+        acc = -wn * rate                         # unused in first order: decays to zero
+    if (pos >= hi and pdot > 0.0) or (pos <= lo and pdot < 0.0):
+        pdot = 0.0                               # position limit (end stop)
+    xdot[i_pos] = pdot
+    xdot[i_rate] = acc
+
+
+@njit(cache=True)
+def _core(x, u, uw, vw, ww, p, xdot):  # pragma: no cover - compiled
+    """Everything: writes xdot, returns the OUTPUT_NAMES values as a tuple. (uw, vw, ww) is body-axis wind."""
+    m, g = p[P.P_MASS], p[P.P_G]
+    sense = p[P.P_SENSE]
+    R, omega = p[P.P_R], p[P.P_OMEGA]
+    rho = p[P.P_RHO]
+    phi, theta, psi = x[6], x[7], x[8]
+    sf, cf = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    ss, cs = math.sin(psi), math.cos(psi)
+    # R_nb, body to NED (eq. 2 corrected)
+    r00, r01, r02 = ct * cs, sf * st * cs - cf * ss, cf * st * cs + sf * ss
+    r10, r11, r12 = ct * ss, sf * st * ss + cf * cs, cf * st * ss - sf * cs
+    r20, r21, r22 = -st, sf * ct, cf * ct
+    ub, vb, wb = x[3], x[4], x[5]
+    pr, qr, rr = x[9], x[10], x[11]
+    a_s, b_s = x[12], x[13]
+    ua, va, wa = ub - uw, vb - vw, wb - ww          # air-relative velocity V_bar (eq. 8)
+
+    # servo positions as seen by the linkages (limited)
+    d_lat = _clip(x[15], p[P.P_LAT_MIN], p[P.P_LAT_MAX])
+    d_lon = _clip(x[16], p[P.P_LON_MIN], p[P.P_LON_MAX])
+    d_ped = _clip(x[17], p[P.P_PED_MIN], p[P.P_PED_MAX])
+    d_col = _clip(x[18], p[P.P_COL_MIN], p[P.P_COL_MAX])
+
+    # ---- main rotor thrust and inflow (eq. 8), ground effect from the hub height
+    z_hub = -x[2] + p[P.P_LHG] * cf * ct
+    k_ge = ground_effect_factor(z_hub, R, p[P.P_GE_SCALE])
+    omr = omega * R
+    K = rho * omega * R * R * p[P.P_A] * p[P.P_B] * p[P.P_C] / 4.0
+    area = math.pi * R * R
+    w_r = wa + a_s * ua - b_s * va                  # eq. 8 (ERRATA)
+    c0 = w_r + (2.0 / 3.0) * omr * p[P.P_KCOL] * d_col
+    mu2 = ua * ua + va * va
+    T, v_mom = inflow_solve(c0, mu2, w_r, K, 2.0 * rho * area, k_ge)
+    vi = k_ge * v_mom
+
+    # ---- main-rotor forces and moments (eq. 9)
+    sa, ca = math.sin(a_s), math.cos(a_s)
+    sb, cb = math.sin(b_s), math.cos(b_s)
+    X_mr = -T * sa
+    Y_mr = T * sb
+    Z_mr = -T * ca * cb
+    hub = p[P.P_KBETA] + T * p[P.P_LHG]
+    L_mr = hub * sb
+    M_mr = hub * sa
+
+    # ---- fuselage drag (eq. 11 corrected: third line is Z_fus, l_max = max)
+    X_fus = -0.5 * rho * p[P.P_SFX] * ua * max(abs(ua), abs(vi))
+    Y_fus = -0.5 * rho * p[P.P_SFY] * va * max(abs(va), abs(vi))
+    Z_fus = -0.5 * rho * p[P.P_SFZ] * (wa - vi) * abs(wa - vi)
+
+    # ---- main-rotor torque from power (eqs. 9-10): profile + induced + parasite + climb
+    P_pr = p[P.P_CD0] * rho * p[P.P_B] * p[P.P_C] * R * omr * (omr * omr + 4.6 * mu2) / 8.0
+    P_par = abs(X_fus * ua) + abs(Y_fus * va) + abs(Z_fus * (wa - vi))
+    P_climb = -m * g * wa if wa < 0.0 else 0.0      # eq. 10
+    power = P_pr + T * vi + P_par + P_climb
+    Q = power / omega
+    N_mr = -sense * Q                               # reaction on the fuselage (eq. 9)
+
+    # ---- tail rotor (eq. 12 corrected), its own blade-element/momentum thrust; thrust along -y
+    l_tr, h_tr = p[P.P_LTR], p[P.P_HTR]
+    R_tr = p[P.P_RTR]
+    om_tr = p[P.P_NTR] * omega
+    K_tr = rho * om_tr * R_tr * R_tr * p[P.P_ATR] * p[P.P_BTR] * p[P.P_CTR] / 4.0
+    v_tr = va - rr * l_tr + pr * h_tr               # tail-hub velocity along +y (against the thrust)
+    u_tr = ua - qr * h_tr
+    w_tr = wa + qr * l_tr
+    c0_tr = v_tr + (2.0 / 3.0) * om_tr * R_tr * p[P.P_KPED] * d_ped
+    T_tr, _vtr = inflow_solve(c0_tr, u_tr * u_tr + w_tr * w_tr, v_tr, K_tr,
+                              2.0 * rho * math.pi * R_tr * R_tr, 1.0)
+    Y_tr = -T_tr
+    L_tr = Y_tr * h_tr                              # eq. 12 (vertical offset)
+    N_tr = -Y_tr * l_tr                             # eq. 12 (horizontal offset)
+
+    # ---- skid contact: spring-damper + regularised Coulomb friction at four points
+    Fgx = 0.0
+    Fgy = 0.0
+    Fgz = 0.0
+    Lg = 0.0
+    Mg = 0.0
+    Ng = 0.0
+    Fn_tot = 0.0
+    hz = p[P.P_SKID_H]
+    for ix in range(2):
+        rx = p[P.P_SKID_X] if ix == 0 else -p[P.P_SKID_X]
+        for iy in range(2):
+            ry = p[P.P_SKID_Y] if iy == 0 else -p[P.P_SKID_Y]
+            depth = x[2] + r20 * rx + r21 * ry + r22 * hz
+            if depth <= 0.0:
+                continue
+            # point velocity in body axes: V + w x r
+            vpx = ub + qr * hz - rr * ry
+            vpy = vb + rr * rx - pr * hz
+            vpz = wb + pr * ry - qr * rx
+            vn = r00 * vpx + r01 * vpy + r02 * vpz
+            ve = r10 * vpx + r11 * vpy + r12 * vpz
+            vd = r20 * vpx + r21 * vpy + r22 * vpz
+            fn = p[P.P_SKID_K] * depth + p[P.P_SKID_C] * vd
+            if fn <= 0.0:
+                continue
+            Fn_tot += fn
+            slip = math.sqrt(vn * vn + ve * ve + p[P.P_SKID_VEPS] ** 2)
+            fnn = -p[P.P_SKID_MU] * fn * vn / slip
+            fne = -p[P.P_SKID_MU] * fn * ve / slip
+            fnd = -fn
+            # NED force to body axes (R_nb^T)
+            fx = r00 * fnn + r10 * fne + r20 * fnd
+            fy = r01 * fnn + r11 * fne + r21 * fnd
+            fz = r02 * fnn + r12 * fne + r22 * fnd
+            Fgx += fx
+            Fgy += fy
+            Fgz += fz
+            Lg += ry * fz - hz * fy
+            Mg += hz * fx - rx * fz
+            Ng += rx * fy - ry * fx
+
+    # ---- rigid body (eqs. 5-7): forces, gravity g[-s0, sphi c0, cphi c0] per unit mass (ERRATA eq. 5)
+    Fx = X_mr + X_fus + Fgx
+    Fy = Y_mr + Y_fus + Y_tr + Fgy
+    Fz = Z_mr + Z_fus + Fgz
+    Lm = L_mr + L_tr + Lg
+    Mm = M_mr + Mg
+    Nm = N_mr + N_tr + Ng
+    ax, ay, az = Fx / m, Fy / m, Fz / m             # specific force (accelerometer)
+    xdot[3] = rr * vb - qr * wb + ax - g * st       # eq. 5
+    xdot[4] = pr * wb - rr * ub + ay + g * sf * ct
+    xdot[5] = qr * ub - pr * vb + az + g * cf * ct
+    Jx, Jy, Jz, Jxz = p[P.P_JX], p[P.P_JY], p[P.P_JZ], p[P.P_JXZ]
+    hx = Jx * pr - Jxz * rr                         # J w with J = [[Jx,0,-Jxz],[0,Jy,0],[-Jxz,0,Jz]]
+    hy = Jy * qr
+    hz_ = Jz * rr - Jxz * pr
+    ex = Lm - (qr * hz_ - rr * hy)                  # M - w x (J w)  (eq. 5, full Euler equations)
+    ey = Mm - (rr * hx - pr * hz_)
+    ez = Nm - (pr * hy - qr * hx)
+    gam = Jx * Jz - Jxz * Jxz
+    xdot[9] = (Jz * ex + Jxz * ez) / gam
+    xdot[10] = ey / Jy
+    xdot[11] = (Jxz * ex + Jx * ez) / gam
+
+    # ---- kinematics (eqs. 1, 3, 4 corrected)
+    xdot[0] = r00 * ub + r01 * vb + r02 * wb        # eq. 1
+    xdot[1] = r10 * ub + r11 * vb + r12 * wb
+    xdot[2] = r20 * ub + r21 * vb + r22 * wb
+    tt = st / ct
+    xdot[6] = pr + (sf * qr + cf * rr) * tt         # eq. 4
+    xdot[7] = cf * qr - sf * rr
+    xdot[8] = (sf * qr + cf * rr) / ct
+
+    # ---- flapping (eqs. 13-16) with speed flapping (ERRATA row 13)
+    tau = 48.0 * R / (p[P.P_LOCK] * omega * (3.0 * R - 8.0 * p[P.P_E]))       # eq. 14
+    A_b = sense * 8.0 * p[P.P_KBETA] / (p[P.P_LOCK] * omega * omega * p[P.P_IBETA])  # eq. 16, B_a = -A_b
+    th_a = p[P.P_KLON] * d_lon                      # eq. 15
+    th_b = p[P.P_KLAT] * d_lat
+    if p[P.P_SPEED_FLAP] != 0.0:
+        th_a += (p[P.P_DA_DMU] * ua + p[P.P_DA_DMU_Z] * wa) / omr
+        th_b -= p[P.P_DB_DMU_V] * va / omr
+    xdot[12] = -qr + (-a_s + A_b * b_s + th_a) / tau     # eq. 13 (coupling A_b/tau, see docs/model.md)
+    xdot[13] = -pr + (-b_s - A_b * a_s + th_b) / tau
+
+    # ---- yaw gyro PI (eq. 17): yaw_int is its integrator, the servo command is delta'_ped
+    err = p[P.P_GYRO_KA] * u[2] - rr
+    xdot[14] = p[P.P_GYRO_KI] * err
+    ped_cmd = p[P.P_GYRO_KP] * err + x[14]
+
+    # ---- servos
+    wn, zeta, order = p[P.P_SERVO_WN], p[P.P_SERVO_ZETA], int(p[P.P_SERVO_ORDER])
+    _servo(x[15], x[19], u[0], p[P.P_LAT_MIN], p[P.P_LAT_MAX], p[P.P_LAT_RATE], wn, zeta, order, xdot, 15, 19)
+    _servo(x[16], x[20], u[1], p[P.P_LON_MIN], p[P.P_LON_MAX], p[P.P_LON_RATE], wn, zeta, order, xdot, 16, 20)
+    _servo(x[17], x[21], ped_cmd, p[P.P_PED_MIN], p[P.P_PED_MAX], p[P.P_PED_RATE], wn, zeta, order, xdot, 17, 21)
+    _servo(x[18], x[22], u[3], p[P.P_COL_MIN], p[P.P_COL_MAX], p[P.P_COL_RATE], wn, zeta, order, xdot, 18, 22)
+
+    return T, vi, Q, sense * T_tr, ax, ay, az, z_hub, power, Fn_tot, k_ge
+
+
+@njit(cache=True)
+def rhs(x, u, wind_ned, pvec, xdot):  # pragma: no cover - compiled
+    """dx/dt for state x (23), controls u (4, rad), NED wind (3, m/s), parameter vector; writes xdot (23)."""
+    phi, theta, psi = x[6], x[7], x[8]
+    sf, cf = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    ss, cs = math.sin(psi), math.cos(psi)
+    wn_, we_, wd_ = wind_ned[0], wind_ned[1], wind_ned[2]
+    # body-axis wind = R_nb^T wind_ned
+    uw = ct * cs * wn_ + ct * ss * we_ - st * wd_
+    vw = (sf * st * cs - cf * ss) * wn_ + (sf * st * ss + cf * cs) * we_ + sf * ct * wd_
+    ww = (cf * st * cs + sf * ss) * wn_ + (cf * st * ss - sf * cs) * we_ + cf * ct * wd_
+    _core(x, u, uw, vw, ww, pvec, xdot)
+
+
+@njit(cache=True)
+def rhs_body_wind(x, u, wind_body, pvec, xdot):  # pragma: no cover - compiled
+    """As :func:`rhs` with the wind given in body axes [u_wind, v_wind, w_wind] (the E' inputs, eq. 18)."""
+    _core(x, u, wind_body[0], wind_body[1], wind_body[2], pvec, xdot)
+
+
+@njit(cache=True)
+def rhs_outputs(x, u, wind_ned, pvec, xdot, out):  # pragma: no cover - compiled
+    """Writes xdot (23) and out (``OUTPUT_NAMES``, 11) in one evaluation, no allocation."""
+    phi, theta, psi = x[6], x[7], x[8]
+    sf, cf = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    ss, cs = math.sin(psi), math.cos(psi)
+    wn_, we_, wd_ = wind_ned[0], wind_ned[1], wind_ned[2]
+    uw = ct * cs * wn_ + ct * ss * we_ - st * wd_
+    vw = (sf * st * cs - cf * ss) * wn_ + (sf * st * ss + cf * cs) * we_ + sf * ct * wd_
+    ww = (cf * st * cs + sf * ss) * wn_ + (cf * st * ss - sf * cs) * we_ + cf * ct * wd_
+    res = _core(x, u, uw, vw, ww, pvec, xdot)
+    for i in range(N_OUTPUTS):
+        out[i] = res[i]
+
+
+@njit(cache=True)
+def outputs(x, u, wind_ned, pvec, out):  # pragma: no cover - compiled
+    """Writes ``OUTPUT_NAMES`` (thrust, v_induced, torque, tail_thrust, ax, ay, az, hub_height, ...) into out."""
+    xdot = np.empty(N_STATES)
+    rhs_outputs(x, u, wind_ned, pvec, xdot, out)
