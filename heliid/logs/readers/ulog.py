@@ -1,0 +1,495 @@
+"""PX4 ULog reader: pyulog for the payloads, plus our own checks for what pyulog does not report.
+
+``read_ulog(path) -> RawLog`` with
+
+- one stream per (topic, multi_id), named ``topic.multi_id`` (``sensor_gyro.0``, ``sensor_gyro.1``): multi-
+  instance topics stay apart. Columns are pyulog's flattened field names (``q[0]``, ``xyz[2]``). ``time``
+  (s) is ``timestamp_sample`` where the topic has it (and it is non-zero), else ``timestamp``; both raw
+  µs columns are kept. Streams are built on first access (:class:`LazyStreams`), so mapping a profile
+  touches only the topics it needs.
+- params: the initial parameters; later changes in ``meta["param_changes"]``; defaults (if logged) in
+  ``meta["param_defaults"]``.
+- messages: logged strings (and tagged ones) with their levels.
+- segments: flight modes from ``vehicle_status.nav_state``.
+- warnings: what pyulog printed (captured, never shown), logging dropouts, and our own findings:
+  truncation (a message running past the end, found by walking the 3-byte message headers), corrupt
+  headers and skipped bytes, out-of-order and impossible timestamps, malformed formats.
+
+An invalid header or unknown incompatible flags raise ``LogFormatError`` (one line).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import warnings as _warnings
+from collections.abc import Callable, Iterator, MutableMapping
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numba import njit
+
+from heliid.errors import DataLossWarning, DataQualityWarning, LogFormatError
+from heliid.logs.raw import RawLog
+
+__all__ = ["LazyStreams", "NAV_STATE_NAMES", "read_ulog", "ULOG_MAGIC"]
+
+ULOG_MAGIC = b"\x55\x4c\x6f\x67\x01\x12\x35"
+_SYNC = np.frombuffer(b"\x2f\x73\x13\x20\x25\x0c\xbb\x12", dtype=np.uint8).copy()
+_PRIMITIVE_SIZE = {"int8_t": 1, "uint8_t": 1, "int16_t": 2, "uint16_t": 2, "int32_t": 4, "uint32_t": 4,
+                   "int64_t": 8, "uint64_t": 8, "float": 4, "double": 8, "bool": 1, "char": 1}
+# A format flattening to more than this many fields / recursion steps, or to more bytes than a message can
+# hold, is rejected before pyulog sees it (nested arrays could otherwise expand exponentially).
+_MAX_FIELDS = 20_000
+_MAX_STEPS = 200_000
+_MAX_MSG_BYTES = 65_535
+# Timestamps further than this from the header's start time are impossible (bit flips, garbage).
+_MAX_SPAN_US = 2 * 86_400 * 1_000_000
+_MAX_BEFORE_START_US = 60 * 1_000_000
+
+# vehicle_status.nav_state (PX4 v1.14 numbering; older firmware used 6-9, 11, 16 for modes since removed).
+NAV_STATE_NAMES = {
+    0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "AUTO_MISSION", 4: "AUTO_LOITER", 5: "AUTO_RTL",
+    6: "POSITION_SLOW", 7: "AUTO_RTGS", 8: "AUTO_LANDENGFAIL", 9: "AUTO_LANDGPSFAIL", 10: "ACRO",
+    11: "RATTITUDE_OLD", 12: "DESCEND", 13: "TERMINATION", 14: "OFFBOARD", 15: "STAB", 16: "RATTITUDE",
+    17: "AUTO_TAKEOFF", 18: "AUTO_LAND", 19: "AUTO_FOLLOW_TARGET", 20: "AUTO_PRECLAND", 21: "ORBIT",
+    22: "AUTO_VTOL_TAKEOFF",
+}
+
+# walk() info slots
+_N_MSGS, _LAST_END, _TRUNC_POS, _TRUNC_TYPE, _TRUNC_SIZE, _N_CORRUPT, _NOSYNC_POS, _SKIPPED, _NWANT = range(9)
+_MAX_EVENTS = 64
+_KNOWN_TYPES = np.zeros(256, dtype=np.bool_)
+_KNOWN_TYPES[[ord(c) for c in "FDIMPQARSOLCB"]] = True
+
+
+class LazyStreams(MutableMapping):
+    """A dict of DataFrames whose values are built on first access (then cached).
+
+    Behaves like ``dict[str, DataFrame]`` (``[]``, ``in``, ``len``, iteration, ``items()``, assignment,
+    ``del``); ``dict(lazy)`` builds everything.
+    """
+
+    def __init__(self, builders: dict[str, Callable[[], pd.DataFrame]]):
+        self._builders = dict(builders)
+        self._frames: dict[str, pd.DataFrame] = {}
+
+    def __getitem__(self, key: str) -> pd.DataFrame:
+        if key in self._frames:
+            return self._frames[key]
+        df = self._builders[key]()
+        self._frames[key] = df
+        return df
+
+    def __setitem__(self, key: str, value: pd.DataFrame) -> None:
+        self._builders[key] = lambda: value
+        self._frames[key] = value
+
+    def __delitem__(self, key: str) -> None:
+        del self._builders[key]
+        self._frames.pop(key, None)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._builders)
+
+    def __len__(self) -> int:
+        return len(self._builders)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._builders
+
+    def __repr__(self) -> str:
+        return f"LazyStreams({list(self._builders)})"
+
+
+@njit(cache=True)
+def _find_sync(buf, start):
+    n = buf.size
+    i = start
+    while i + 8 <= n:
+        if (buf[i] == 0x2F and buf[i + 1] == 0x73 and buf[i + 2] == 0x13 and buf[i + 3] == 0x20
+                and buf[i + 4] == 0x25 and buf[i + 5] == 0x0C and buf[i + 6] == 0xBB and buf[i + 7] == 0x12):
+            return i
+        i += 1
+    return -1
+
+
+@njit(cache=True)
+def _walk(buf, start, stops, known, want, out_pos, events):
+    """Follow the 3-byte message headers (uint16 size, uint8 type) from ``start`` the way pyulog does.
+
+    ``stops``: increasing segment ends (appended-data offsets, then the file size); a message crossing a
+    segment end other than the last is dropped and reading resumes at that offset (pyulog's behaviour).
+    A corrupt header (a type not in ``known`` with size 0 or > 10000, or type 0: pyulog's test) resynchronises
+    at the next sync marker. Offsets of messages whose type is in ``want`` go to ``out_pos`` while it has room;
+    ``events[k] = (offset, bytes skipped)`` for the first corrupt headers. Returns the info array.
+    """
+    n = buf.size
+    info = np.zeros(9, dtype=np.int64)
+    info[_LAST_END] = start
+    info[_TRUNC_POS] = -1
+    info[_TRUNC_TYPE] = -1
+    info[_NOSYNC_POS] = -1
+    pos = start
+    seg = 0
+    nseg = stops.size
+    while True:
+        stop = stops[seg]
+        if pos + 3 > stop:
+            if seg < nseg - 1:
+                pos = stop
+                seg += 1
+                continue
+            if pos < n:
+                info[_TRUNC_POS] = pos
+            break
+        size = np.int64(buf[pos]) | (np.int64(buf[pos + 1]) << 8)
+        typ = np.int64(buf[pos + 2])
+        if not known[typ] and (typ == 0 or size == 0 or size > 10000):
+            q = _find_sync(buf, pos + 1)
+            k = info[_N_CORRUPT]
+            skipped = (q + 8 - pos) if q >= 0 else (n - pos)
+            if k < events.shape[0]:
+                events[k, 0] = pos
+                events[k, 1] = skipped
+            info[_N_CORRUPT] = k + 1
+            info[_SKIPPED] += skipped
+            if q < 0:
+                info[_NOSYNC_POS] = pos
+                break
+            pos = q + 8
+            while seg < nseg - 1 and pos >= stops[seg]:
+                seg += 1
+            continue
+        end = pos + 3 + size
+        if end > stop:
+            if seg < nseg - 1 and end <= n:
+                pos = stop
+                seg += 1
+                continue
+            info[_TRUNC_POS] = pos
+            info[_TRUNC_TYPE] = typ
+            info[_TRUNC_SIZE] = size
+            break
+        info[_N_MSGS] += 1
+        if want[typ]:
+            j = info[_NWANT]
+            if j < out_pos.size:
+                out_pos[j] = pos
+            info[_NWANT] = j + 1
+        info[_LAST_END] = end
+        pos = end
+    return info
+
+
+def _cstr(b: bytes) -> str:
+    return b.decode("utf-8", errors="replace")
+
+
+def _format_costs(formats: dict[str, list[tuple[str, int, str]]]) -> dict[str, str]:
+    """Names of formats whose flattening would be absurd, with the reason (cycle, too many fields/bytes)."""
+    memo: dict[str, tuple[int, int, int]] = {}
+    bad: dict[str, str] = {}
+
+    def cost(name: str, stack: tuple[str, ...]) -> tuple[int, int, int]:
+        if name in memo:
+            return memo[name]
+        if name in stack:
+            raise ValueError(f"nested type {name!r} contains itself")
+        fields = nbytes = steps = 0
+        for typ, count, _ in formats.get(name, []):
+            k = max(count, 1)
+            if typ in _PRIMITIVE_SIZE:
+                fields += k
+                nbytes += k * _PRIMITIVE_SIZE[typ]
+                steps += k
+            elif typ in formats:
+                f2, b2, s2 = cost(typ, stack + (name,))
+                fields += k * f2
+                nbytes += k * b2
+                steps += k * (1 + s2)
+            if fields > _MAX_FIELDS or nbytes > _MAX_MSG_BYTES or steps > _MAX_STEPS:
+                raise ValueError(f"flattens to more than {_MAX_FIELDS} fields or {_MAX_MSG_BYTES} bytes")
+        memo[name] = (fields, nbytes, steps)
+        return memo[name]
+
+    for name in formats:
+        try:
+            cost(name, ())
+        except (ValueError, RecursionError) as exc:
+            bad[name] = str(exc)
+    return bad
+
+
+def _parse_format(payload: bytes) -> tuple[str, list[tuple[str, int, str]]] | None:
+    text = _cstr(payload)
+    if ":" not in text:
+        return None
+    name, _, body = text.partition(":")
+    fields = []
+    for item in body.split(";"):
+        if not item:
+            continue
+        parts = item.split(" ")
+        if len(parts) < 2:
+            return None
+        typ, fname = parts[0], parts[1]
+        count = 0
+        if "[" in typ:
+            a, b = typ.find("["), typ.find("]")
+            try:
+                count = int(typ[a + 1:b])
+            except ValueError:
+                return None
+            typ = typ[:a]
+        fields.append((typ, count, fname))
+    return name, fields
+
+
+def _neutralise_bad_subscriptions(data: bytes, def_pos: np.ndarray, warnings: list[str], path: str) -> bytes:
+    """Check every format ('F') and subscription ('A'); hide subscriptions to absurd formats from pyulog.
+
+    A subscription is hidden by changing its message type to one pyulog skips as unknown (in a copy of the
+    bytes; the input file is never modified).
+    """
+    formats: dict[str, list[tuple[str, int, str]]] = {}
+    adds: list[tuple[int, str]] = []
+    in_definitions = True
+    for pos in def_pos.tolist():
+        typ = data[pos + 2]
+        size = data[pos] | (data[pos + 1] << 8)
+        payload = data[pos + 3:pos + 3 + size]
+        if typ in (0x41, 0x4C, 0x43):  # A, L, C end pyulog's definitions section
+            in_definitions = False
+        if typ == 0x46 and in_definitions:  # F
+            parsed = _parse_format(payload)
+            if parsed is not None:
+                formats[parsed[0]] = parsed[1]
+        elif typ == 0x41 and size > 3:
+            adds.append((pos, _cstr(payload[3:])))
+    bad = _format_costs(formats)
+    if not bad:
+        return data
+    patched = bytearray(data)
+    for pos, name in adds:
+        if name in bad:
+            patched[pos + 2] = 0x58  # 'X': not a ULog message type
+            warnings.append(f"{path}: byte {pos}: subscription to {name!r} skipped: its format {bad[name]}")
+    return bytes(patched)
+
+
+def _sample_time_us(cols: dict[str, np.ndarray]) -> np.ndarray:
+    """``timestamp_sample`` where the topic has it and it is set, else ``timestamp`` (µs, int64)."""
+    ts = cols["timestamp"].astype(np.int64)
+    if "timestamp_sample" in cols:
+        tss = cols["timestamp_sample"].astype(np.int64)
+        return np.where(tss > 0, tss, ts)
+    return ts
+
+
+def _time_checks(name: str, t: np.ndarray, start_us: int, warnings: list[str]) -> np.ndarray | None:
+    """Warn about unset, impossible and out-of-order timestamps (µs); return a keep-mask (None: keep all)."""
+    unset = t == 0
+    bad = ~unset & ((t > start_us + _MAX_SPAN_US) | (t < start_us - _MAX_BEFORE_START_US))
+    keep = None
+    if unset.any():
+        warnings.append(f"{name}: {int(unset.sum())} of {t.size} sample(s) have timestamp 0 (never set); dropped")
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        warnings.append(f"{name}: {int(bad.sum())} sample(s) with impossible timestamps dropped (first at sample "
+                        f"{i}: {int(t[i])} µs, log starts at {start_us} µs)")
+    if unset.any() or bad.any():
+        keep = ~(unset | bad)
+        t = t[keep]
+    back = np.flatnonzero(np.diff(t) < 0)
+    if back.size:
+        j = int(back[0])
+        warnings.append(f"{name}: time goes backwards {back.size} time(s) (first at {t[j] * 1e-6:.6f} s -> "
+                        f"{t[j + 1] * 1e-6:.6f} s); samples kept in logged order")
+    return keep
+
+
+def _stream_builder(columns: dict[str, np.ndarray], t_us: np.ndarray,
+                    keep: np.ndarray | None) -> Callable[[], pd.DataFrame]:
+    def build() -> pd.DataFrame:
+        cols = columns if keep is None else {k: v[keep] for k, v in columns.items()}
+        t = t_us if keep is None else t_us[keep]
+        out = {"time": t.astype(np.float64) * 1e-6}
+        out.update(cols)
+        return pd.DataFrame(out, copy=False)
+
+    return build
+
+
+def _flight_modes(ulog, last_us: int) -> list[dict[str, Any]]:
+    segs: list[dict[str, Any]] = []
+    try:
+        vs = ulog.get_dataset("vehicle_status", 0)
+    except (IndexError, KeyError):
+        return segs
+    if "nav_state" not in vs.data:
+        return segs
+    t = vs.data["timestamp"].astype(np.int64)
+    x = vs.data["nav_state"].astype(np.int64)
+    ok = t > 0
+    t, x = t[ok], x[ok]
+    if t.size == 0:
+        return segs
+    idx = np.concatenate([[0], np.flatnonzero(x[1:] != x[:-1]) + 1])
+    ends = np.concatenate([t[idx[1:]], [max(int(t[-1]), last_us)]])
+    for i, j in enumerate(idx.tolist()):
+        num = int(x[j])
+        segs.append({"kind": "flight_mode", "t_start": float(t[j]) * 1e-6, "t_end": float(ends[i]) * 1e-6,
+                     "mode": NAV_STATE_NAMES.get(num, f"NAV_STATE_{num}"), "mode_num": num,
+                     "source": "vehicle_status.nav_state"})
+    return segs
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, (bytes, bytearray)):
+        return bytes(v).hex()
+    return v
+
+
+def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
+    """Read a PX4 ULog file into a RawLog (see the module docstring). ``options`` are accepted and ignored."""
+    from pyulog import ULog
+    from pyulog.exceptions import ULogException
+
+    spath = os.fspath(path)
+    try:
+        with open(spath, "rb") as f:
+            data = f.read()
+    except OSError as exc:
+        raise LogFormatError(f"cannot read file: {exc.strerror or exc}", spath) from None
+    size = len(data)
+    if size < 16:
+        raise LogFormatError(f"not a ULog file: {size} bytes is shorter than the 16-byte header", spath)
+    if data[:7] != ULOG_MAGIC:
+        raise LogFormatError("not a ULog file: the header magic is wrong", spath, "byte 0")
+    warnings: list[str] = []
+    if data[7] > 1:
+        warnings.append(f"{spath}: ULog version {data[7]} is newer than 1; read as version 1")
+    start_us = int.from_bytes(data[8:16], "little")
+
+    buf = np.frombuffer(data, dtype=np.uint8)
+    stops = [size]
+    # Flag bits ('B') must be the first message: appended-data offsets split the data section.
+    if size >= 19 and data[18] == 0x42:
+        bsize = data[16] | (data[17] << 8)
+        body = data[19:19 + bsize]
+        if len(body) >= 40:
+            offs = [int.from_bytes(body[16 + 8 * i:24 + 8 * i], "little") for i in range(3)]
+            offs = [o for o in offs if o > 0]
+            if body[8] & 1 and offs:
+                good = [o for o in offs if 16 < o <= size]
+                if len(good) < len(offs):
+                    warnings.append(f"{spath}: appended-data offsets {offs} point beyond the file ({size} bytes)")
+                stops = sorted(set(good)) + [size]
+    want = np.zeros(256, dtype=np.bool_)
+    want[[0x46, 0x41, 0x4C, 0x43]] = True  # F, A, L, C: formats and subscriptions are checked below
+    events = np.zeros((_MAX_EVENTS, 2), dtype=np.int64)
+    stops_arr = np.asarray(stops, dtype=np.int64)
+    info = _walk(buf, 16, stops_arr, _KNOWN_TYPES, want, np.empty(0, dtype=np.int64), events)
+    def_pos = np.empty(int(info[_NWANT]), dtype=np.int64)
+    if def_pos.size:
+        info = _walk(buf, 16, stops_arr, _KNOWN_TYPES, want, def_pos, events)
+    parse_data = _neutralise_bad_subscriptions(data, def_pos, warnings, spath)
+
+    captured = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(captured):
+            ulog = ULog(io.BytesIO(parse_data))
+    except ULogException as exc:
+        raise LogFormatError(str(exc), spath) from None
+    except (RecursionError, MemoryError, ValueError, TypeError, KeyError, IndexError, OverflowError) as exc:
+        raise LogFormatError(f"ULog definitions cannot be parsed ({type(exc).__name__}: {exc})", spath) from None
+    for line in captured.getvalue().splitlines():
+        if line.strip():
+            warnings.append(f"{spath}: pyulog: {line.strip()}")
+
+    # Truncation and corruption found by the framing walk.
+    topic_of_id = {d.msg_id: f"{d.name}.{d.multi_id}" for d in ulog.data_list}
+    tpos = int(info[_TRUNC_POS])
+    if tpos >= 0:
+        ttype = int(info[_TRUNC_TYPE])
+        if ttype < 0:
+            warnings.append(f"{spath}: byte {tpos}: file ends inside a message header; "
+                            f"{size - tpos} trailing byte(s) lost")
+        else:
+            what = f"a {chr(ttype)!r} message"
+            if ttype == 0x44 and tpos + 5 <= size:
+                mid = data[tpos + 3] | (data[tpos + 4] << 8)
+                what += f" of {topic_of_id.get(mid, f'msg_id {mid}')}"
+            need = int(info[_TRUNC_SIZE]) + 3
+            warnings.append(f"{spath}: byte {tpos}: file truncated: {what} needs {need} bytes but only "
+                            f"{size - tpos} remain; that message is lost, everything before byte {tpos} was read")
+    ncorrupt = int(info[_N_CORRUPT])
+    if ncorrupt:
+        first = ", ".join(f"byte {int(p)} (+{int(s)})" for p, s in events[: min(ncorrupt, 5)])
+        warnings.append(f"{spath}: {ncorrupt} corrupt message header(s), {int(info[_SKIPPED])} bytes skipped "
+                        f"to the next sync marker: {first}")
+        if info[_NOSYNC_POS] >= 0:
+            warnings.append(f"{spath}: byte {int(info[_NOSYNC_POS])}: no sync marker after a corrupt header; "
+                            f"the rest of the file ({size - int(info[_NOSYNC_POS])} bytes) may be lost")
+    if ulog.file_corruption and not ncorrupt:
+        warnings.append(f"{spath}: pyulog reports corrupt messages (skipped)")
+
+    # Dropouts reported by the logger.
+    dropouts = [{"time": float(d.timestamp) * 1e-6, "duration_s": d.duration * 1e-3} for d in ulog.dropouts]
+    if dropouts:
+        total = sum(d["duration_s"] for d in dropouts)
+        big = max(dropouts, key=lambda d: d["duration_s"])
+        warnings.append(f"{spath}: {len(dropouts)} logging dropout(s), {total * 1e3:.0f} ms in total "
+                        f"(largest {big['duration_s'] * 1e3:.0f} ms at {big['time']:.3f} s)")
+
+    builders: dict[str, Callable[[], pd.DataFrame]] = {}
+    rates: dict[str, float] = {}
+    for d in ulog.data_list:
+        name = f"{d.name}.{d.multi_id}"
+        cols = d.data
+        if "timestamp" not in cols:
+            warnings.append(f"{spath}: {name}: topic has no timestamp field; skipped")
+            continue
+        t_us = _sample_time_us(cols)
+        keep = _time_checks(f"{spath}: {name}", t_us, start_us, warnings)
+        builders[name] = _stream_builder(cols, t_us, keep)
+        ts = t_us if keep is None else t_us[keep]
+        if ts.size > 1 and ts[-1] > ts[0]:
+            rates[name] = float((ts.size - 1) * 1e6 / (ts[-1] - ts[0]))  # mean rate; the quality report has jitter
+
+    params: dict[str, Any] = {k: _plain(v) for k, v in ulog.initial_parameters.items()}
+    meta: dict[str, Any] = {
+        "source_format": "ulog",
+        "start_time_s": start_us * 1e-6,
+        "last_time_s": ulog.last_timestamp * 1e-6,
+        "info": {k: _plain(v) for k, v in ulog.msg_info_dict.items()},
+        "sys_name": ulog.msg_info_dict.get("sys_name"),
+        "ver_hw": ulog.msg_info_dict.get("ver_hw"),
+        "ver_sw": ulog.msg_info_dict.get("ver_sw"),
+        "ver_sw_release": ulog.get_version_info_str(),
+        "param_changes": [{"time": float(t) * 1e-6, "name": n, "value": _plain(v)}
+                          for t, n, v in ulog.changed_parameters],
+        "dropouts": dropouts,
+        "stream_rates_hz": rates,
+        "has_data_appended": bool(ulog.has_data_appended),
+        "file_size": size,
+    }
+    if ulog.has_default_parameters:
+        meta["param_defaults"] = {k: _plain(v) for k, v in ulog.get_default_parameters(0).items()}
+    messages = [{"time": m.timestamp * 1e-6, "level": m.log_level_str(), "text": m.message}
+                for m in ulog.logged_messages]
+    for tag, items in ulog.logged_messages_tagged.items():
+        messages.extend({"time": m.timestamp * 1e-6, "level": m.log_level_str(), "text": m.message, "tag": tag}
+                        for m in items)
+    messages.sort(key=lambda m: m["time"])
+    for line in warnings:
+        quality = any(k in line for k in ("time goes backwards", "logging dropout", "never set"))
+        _warnings.warn(line, DataQualityWarning if quality else DataLossWarning, stacklevel=2)
+    return RawLog(format="ulog", streams=LazyStreams(builders), params=params, messages=messages, meta=meta,
+                  segments=_flight_modes(ulog, ulog.last_timestamp), warnings=warnings,
+                  bytes_read=int(info[_LAST_END]))

@@ -1,0 +1,135 @@
+"""Named conversions that mapping profiles apply to source fields (quaternions, lat/lon, PWM, degrees).
+
+A profile channel that needs more than ``scale``/``offset`` names a transform here::
+
+    "phi": {"table": "attitude", "stream": "vehicle_attitude.0",
+            "fields": ["q[0]", "q[1]", "q[2]", "q[3]"], "transform": "quat_to_euler", "index": 0}
+
+Every transform is ``f(arrays: list[np.ndarray], **kwargs) -> np.ndarray | tuple[np.ndarray, ...]``;
+``index`` picks one element of a tuple result. Inputs are whatever the source logged (any numeric
+dtype); outputs are float64 in SI units and radians. Conventions follow docs/architecture.md: body axes
+x forward, y right, z down; NED; 3-2-1 Euler angles (psi, theta, phi), ``R_nb = Rz(psi) Ry(theta) Rx(phi)``.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+__all__ = [
+    "TRANSFORMS",
+    "deg_to_rad",
+    "deg_to_rad_wrapped",
+    "geodetic_to_ned",
+    "neg",
+    "pwm_to_normalized",
+    "quat_to_euler",
+    "wrap_pi",
+]
+
+# WGS-84 ellipsoid
+_WGS84_A = 6378137.0  # semi-major axis, m
+_WGS84_F = 1.0 / 298.257223563
+_WGS84_E2 = _WGS84_F * (2.0 - _WGS84_F)  # first eccentricity squared
+
+
+def _f64(a) -> np.ndarray:
+    return np.asarray(a, dtype=np.float64)
+
+
+def wrap_pi(arrays, **_) -> np.ndarray:
+    """Wrap an angle (rad) into [-pi, pi)."""
+    a = _f64(arrays[0])
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def deg_to_rad(arrays, **_) -> np.ndarray:
+    """Degrees (or deg/s) to radians (rad/s)."""
+    return np.deg2rad(_f64(arrays[0]))
+
+
+def deg_to_rad_wrapped(arrays, **_) -> np.ndarray:
+    """A heading in degrees (ArduPilot ATT.Yaw is 0..360) to radians in [-pi, pi)."""
+    return wrap_pi([np.deg2rad(_f64(arrays[0]))])
+
+
+def neg(arrays, **_) -> np.ndarray:
+    """Sign flip (e.g. PX4 body thrust setpoint z, negative up, to a positive collective)."""
+    return -_f64(arrays[0])
+
+
+def quat_to_euler(arrays, **_) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit quaternion [w, x, y, z] rotating body to NED (PX4 ``vehicle_attitude.q``) to 3-2-1 Euler angles.
+
+    Returns ``(phi, theta, psi)`` in radians: phi, psi in [-pi, pi], theta in [-pi/2, pi/2]. The quaternion
+    is normalised first (logged float32 values are not exactly unit); a zero quaternion gives NaN.
+    """
+    w, x, y, z = (_f64(a) for a in arrays[:4])
+    n = np.sqrt(w * w + x * x + y * y + z * z)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = np.where(n > 0.0, n, np.nan)
+        w, x, y, z = w / n, x / n, y / n, z / n
+    # R_nb = Rz(psi) Ry(theta) Rx(phi): R[2,0] = -sin(theta), R[2,1] = sin(phi) cos(theta), ...
+    phi = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    theta = np.arcsin(np.clip(2.0 * (w * y - x * z), -1.0, 1.0))
+    psi = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return phi, theta, psi
+
+
+def _geodetic_to_ecef(lat, lon, alt):
+    sl, cl = np.sin(lat), np.cos(lat)
+    n = _WGS84_A / np.sqrt(1.0 - _WGS84_E2 * sl * sl)  # prime-vertical radius of curvature
+    return (n + alt) * cl * np.cos(lon), (n + alt) * cl * np.sin(lon), (n * (1.0 - _WGS84_E2) + alt) * sl
+
+
+def geodetic_to_ned(arrays, origin=None, **_) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Latitude, longitude (deg) and altitude (m, up) to NED position (m) about an origin.
+
+    Exact WGS-84 conversion: geodetic -> ECEF -> local NED tangent plane at the origin. ``origin`` is
+    ``(lat_deg, lon_deg, alt_m)``; by default the first sample where all three are finite. Only two
+    arrays (no altitude) give ``pos_d = 0``.
+    """
+    lat = _f64(arrays[0])
+    lon = _f64(arrays[1])
+    alt = _f64(arrays[2]) if len(arrays) > 2 else np.zeros_like(lat)
+    if origin is None:
+        ok = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt))
+        if ok.size == 0:
+            nan = np.full(lat.shape, np.nan)
+            return nan, nan.copy(), nan.copy()
+        origin = (lat[ok[0]], lon[ok[0]], alt[ok[0]])
+    lat0, lon0, alt0 = (float(v) for v in origin)
+    la, lo = np.deg2rad(lat), np.deg2rad(lon)
+    la0, lo0 = np.deg2rad(lat0), np.deg2rad(lon0)
+    x, y, z = _geodetic_to_ecef(la, lo, alt)
+    x0, y0, z0 = _geodetic_to_ecef(np.float64(la0), np.float64(lo0), np.float64(alt0))
+    dx, dy, dz = x - x0, y - y0, z - z0
+    sla, cla, slo, clo = np.sin(la0), np.cos(la0), np.sin(lo0), np.cos(lo0)
+    north = -sla * clo * dx - sla * slo * dy + cla * dz
+    east = -slo * dx + clo * dy
+    down = -cla * clo * dx - cla * slo * dy - sla * dz
+    return north, east, down
+
+
+def pwm_to_normalized(arrays, center_us=1500.0, half_range_us=500.0, scale=1.0, **_) -> np.ndarray:
+    """Servo PWM (µs) to a normalised deflection: ``scale * (pwm - center_us) / half_range_us``.
+
+    With the defaults 1000..2000 µs maps to -1..+1 (positive as PWM grows). ``scale`` converts the
+    normalised value to the linkage angle (rad per unit) when the throw is known, and its sign reverses
+    a servo. A PWM of 0 (output disabled) becomes NaN.
+    """
+    pwm = _f64(arrays[0])
+    out = scale * (pwm - float(center_us)) / float(half_range_us)
+    return np.where(pwm > 0.0, out, np.nan)
+
+
+TRANSFORMS: dict[str, Callable[..., np.ndarray | tuple[np.ndarray, ...]]] = {
+    "wrap_pi": wrap_pi,
+    "deg_to_rad": deg_to_rad,
+    "deg_to_rad_wrapped": deg_to_rad_wrapped,
+    "neg": neg,
+    "quat_to_euler": quat_to_euler,
+    "geodetic_to_ned": geodetic_to_ned,
+    "pwm_to_normalized": pwm_to_normalized,
+}
