@@ -316,6 +316,7 @@ class LinearStructure:
     states: list[str] | None = None
     inputs: list[str] | None = None
     outputs: list[str] | None = None
+    input_delay_s: np.ndarray | None = None  # per input, applied by OutputError as a whole-sample shift
 
     def abcd(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return tuple(np.atleast_2d(np.asarray(m, dtype=float)) for m in self.func(np.asarray(theta, float)))
@@ -337,6 +338,15 @@ def as_structure(obj: Any, names: Sequence[str] | None = None, theta0: Sequence[
     """Adapt a frequency-domain structure, a LinearStructure or a callable into a :class:`LinearStructure`."""
     if isinstance(obj, LinearStructure):
         return obj
+    if hasattr(obj, "free_names") and hasattr(obj, "values_with") and hasattr(obj, "state_space"):
+        # heliid.ident.structures.Structure: estimate its free matrix parameters; delays held (sample shift)
+        delay_names = {q.name for q in getattr(obj, "params", []) if getattr(q, "delay_of", None) is not None}
+        if theta0 is not None:
+            obj = obj.with_values(dict(zip([n for n in obj.free_names if n not in delay_names], theta0)))
+        st = obj.with_free([n for n in obj.free_names if n not in delay_names])
+        return LinearStructure(lambda th: st.state_space(st.values_with(th)), list(st.free_names),
+                               np.asarray(st.free_vector(), dtype=float), list(st.states), list(st.inputs),
+                               list(st.outputs), np.asarray(st.delays(), dtype=float))
     get = lambda *keys: next((getattr(obj, k) for k in keys if hasattr(obj, k)), None)  # noqa: E731
     pnames = names if names is not None else get("parameter_names", "names", "param_names")
     if callable(pnames):
@@ -616,7 +626,7 @@ class OutputError:
         self.window_s = window_s
         self.estimate_x0, self.state_bias, self.output_bias = estimate_x0, state_bias, output_bias
         self.max_iter, self.tol, self.fd_rel = max_iter, tol, fd_rel
-        self.input_delay_s = input_delay_s
+        self.input_delay_s = input_delay_s if input_delay_s is not None else self.structure.input_delay_s
         self.hold = hold
         self.progress = progress
 

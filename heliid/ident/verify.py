@@ -1,0 +1,271 @@
+"""Time-domain verification of an identified linear model on flight data not used for identification.
+
+:func:`verify` simulates the model (MODEL.json's A, B, C, D, input delays) with the flight's measured
+inputs and compares the measured outputs with the predicted ones. Only nuisance quantities are fitted
+(output-error with no model parameter free, :class:`heliid.ident.time.OutputError`): output biases,
+state-equation biases (the "reference shifts", equivalent to a shift of the trim inputs) and the initial
+state of each window.
+
+Unstable models. A bare helicopter in hover is unstable, so an open-loop simulation over a long record
+drifts off however good the model is. As flight-test practitioners do, the record is cut into windows of
+``window_s`` seconds (default: 5 s when the model has a pole with real part > 0.05 1/s, else one window
+per segment) and the model is re-initialised at the start of each window from an initial state estimated
+by least squares on that window (output-error re-initialisation). The window length is reported with
+the result: a shorter window flatters the model, so compare models at the same window length.
+
+Metrics, per output: Theil inequality coefficient ``TIC = rms(y - y_hat) / (rms(y) + rms(y_hat))``
+(0 = perfect, 1 = no skill; guideline TIC <= 0.25-0.3, a model above ``tic_limit`` = 0.3 is flagged),
+rms error in SI units, and CIFER's ``J_rms`` over all outputs in CIFER's units (deg, deg/s, ft/s,
+ft/s^2; guideline J_rms <= 1-2). Residual analysis (:func:`residual_analysis`): normalised residual
+autocorrelation and residual-input cross-correlation with 95 % bounds +-1.96/sqrt(N), the share of lags
+outside them, and a Ljung-Box portmanteau test of whiteness.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+import scipy.stats
+
+from heliid.errors import IdentificationError
+from heliid.ident.time import OutputError, matrix_structure
+
+__all__ = ["tic", "j_rms", "residual_analysis", "ResidualAnalysis", "verify", "VerificationResult",
+           "flight_table", "TIC_LIMIT"]
+
+TIC_LIMIT = 0.3
+ANGLE_CHANNELS = {"phi", "theta", "psi", "p", "q", "r", "a_s", "b_s"}
+VELOCITY_CHANNELS = {"u", "v", "w", "vel_n", "vel_e", "vel_d"}
+ACCEL_CHANNELS = {"ax", "ay", "az"}
+FT = 0.3048
+
+
+def tic(y: np.ndarray, y_hat: np.ndarray) -> np.ndarray:
+    """Theil inequality coefficient per column: rms(y - y_hat) / (rms(y) + rms(y_hat)); NaN rows ignored."""
+    y, y_hat = np.atleast_2d(np.asarray(y, float).T).T, np.atleast_2d(np.asarray(y_hat, float).T).T
+    ok = np.all(np.isfinite(y), axis=1) & np.all(np.isfinite(y_hat), axis=1)
+    y, y_hat = y[ok], y_hat[ok]
+    rms = lambda a: np.sqrt(np.mean(a * a, axis=0))  # noqa: E731
+    den = rms(y) + rms(y_hat)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, rms(y - y_hat) / den, 0.0)
+
+
+def _cifer_scale(name: str) -> float:
+    """Factor from SI to CIFER's verification units (deg, deg/s, ft/s, ft/s^2)."""
+    if name in ANGLE_CHANNELS:
+        return 180.0 / math.pi
+    if name in VELOCITY_CHANNELS or name in ACCEL_CHANNELS:
+        return 1.0 / FT
+    return 1.0
+
+
+def j_rms(y: np.ndarray, y_hat: np.ndarray, names: Sequence[str]) -> float:
+    """CIFER's J_rms = sqrt(mean over time and outputs of (y - y_hat)^2), in deg, deg/s, ft/s, ft/s^2."""
+    y, y_hat = np.asarray(y, float), np.asarray(y_hat, float)
+    s = np.array([_cifer_scale(n) for n in names])
+    e = (y - y_hat) * s
+    e = e[np.all(np.isfinite(e), axis=1)]
+    return float(np.sqrt(np.mean(e * e)))
+
+
+@dataclass
+class ResidualAnalysis:
+    """Residual autocorrelation and residual-input cross-correlation with 95 % confidence bounds."""
+
+    lags: np.ndarray                      # 0..max_lag (autocorrelation) and -max_lag..max_lag (cross)
+    outputs: list[str]
+    inputs: list[str]
+    autocorr: np.ndarray                  # (n_out, max_lag+1), normalised, lag 0 = 1
+    crosscorr: np.ndarray                 # (n_out, n_in, 2 max_lag + 1)
+    bound: float                          # 1.96 / sqrt(N)
+    outside_auto: np.ndarray              # share of lags 1..max_lag outside the bound, per output
+    outside_cross: np.ndarray             # (n_out, n_in) share outside
+    ljung_box_p: np.ndarray               # p-value of the whiteness test per output
+    white: np.ndarray                     # bool per output: p >= 0.01
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"bound": self.bound, "max_lag": int(self.lags[-1]),
+                "outputs": {o: {"outside_autocorr": float(self.outside_auto[i]),
+                                "ljung_box_p": float(self.ljung_box_p[i]), "white": bool(self.white[i]),
+                                "outside_crosscorr": {u: float(self.outside_cross[i, j])
+                                                      for j, u in enumerate(self.inputs)}}
+                            for i, o in enumerate(self.outputs)}}
+
+
+def _xcorr(a: np.ndarray, b: np.ndarray, max_lag: int) -> np.ndarray:
+    """Normalised cross-correlation r_ab(k) = sum a(t) b(t-k) / (N sa sb), k = -max_lag..max_lag."""
+    n = len(a)
+    a, b = a - a.mean(), b - b.mean()
+    den = n * a.std() * b.std()
+    L = 1 << int(np.ceil(np.log2(2 * n)))
+    c = np.fft.irfft(np.fft.rfft(a, L) * np.conj(np.fft.rfft(b, L)), L)
+    ks = np.arange(-max_lag, max_lag + 1)
+    return c[ks % L] / den if den > 0 else np.zeros(len(ks))
+
+
+def residual_analysis(residual: np.ndarray, inputs: np.ndarray | None = None, max_lag: int = 25,
+                      outputs: Sequence[str] | None = None, input_names: Sequence[str] | None = None
+                      ) -> ResidualAnalysis:
+    """Whiteness and independence-from-input tests of output residuals (rows with NaN dropped)."""
+    v = np.atleast_2d(np.asarray(residual, float).T).T
+    u = np.zeros((len(v), 0)) if inputs is None else np.atleast_2d(np.asarray(inputs, float).T).T
+    ok = np.all(np.isfinite(v), axis=1) & np.all(np.isfinite(u), axis=1)
+    v, u = v[ok], u[ok]
+    n = len(v)
+    if n < 4 * max_lag:
+        raise IdentificationError(f"residual analysis needs at least {4 * max_lag} samples, got {n}")
+    bound = 1.96 / math.sqrt(n)
+    p_out, m = v.shape[1], u.shape[1]
+    auto = np.array([_xcorr(v[:, i], v[:, i], max_lag)[max_lag:] for i in range(p_out)])
+    cross = np.array([[_xcorr(v[:, i], u[:, j], max_lag) for j in range(m)] for i in range(p_out)]).reshape(
+        p_out, m, 2 * max_lag + 1)
+    outside_auto = np.mean(np.abs(auto[:, 1:]) > bound, axis=1)
+    outside_cross = np.mean(np.abs(cross) > bound, axis=2) if m else np.zeros((p_out, 0))
+    ks = np.arange(1, max_lag + 1)
+    q = n * (n + 2) * np.sum(auto[:, 1:] ** 2 / (n - ks), axis=1)  # Ljung-Box
+    pval = scipy.stats.chi2.sf(q, max_lag)
+    return ResidualAnalysis(np.arange(-max_lag, max_lag + 1), list(outputs or [f"y{i}" for i in range(p_out)]),
+                            list(input_names or [f"u{j}" for j in range(m)]), auto, cross, bound,
+                            outside_auto, outside_cross, pval, pval >= 0.01)
+
+
+# ------------------------------------------------------------------------------------------ verification
+@dataclass
+class VerificationResult:
+    """What :func:`verify` found; ``flagged`` lists outputs with TIC above ``tic_limit``."""
+
+    outputs: list[str]
+    inputs: list[str]
+    time: np.ndarray
+    y: np.ndarray
+    y_hat: np.ndarray
+    u: np.ndarray
+    tic: dict[str, float]
+    rms_error: dict[str, float]
+    j_rms: float
+    tic_limit: float
+    window_s: float | None
+    residuals: ResidualAnalysis
+    biases: dict[str, Any] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def flagged(self) -> list[str]:
+        return [o for o, v in self.tic.items() if not v <= self.tic_limit]
+
+    @property
+    def passed(self) -> bool:
+        return not self.flagged
+
+    @property
+    def tic_mean(self) -> float:
+        return float(np.mean(list(self.tic.values())))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"outputs": self.outputs, "tic": self.tic, "tic_mean": self.tic_mean, "rms_error": self.rms_error,
+                "j_rms": self.j_rms, "tic_limit": self.tic_limit, "flagged": self.flagged, "passed": self.passed,
+                "window_s": self.window_s, "residuals": self.residuals.to_dict(), "biases": self.biases,
+                "notes": self.notes}
+
+    def plot_png(self, title: str = "verification") -> bytes:
+        """Measured vs predicted outputs (angles in deg), one panel per output, as PNG bytes."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        n = len(self.outputs)
+        fig, axes = plt.subplots(n, 1, figsize=(9, 1.9 * n + 0.6), sharex=True, squeeze=False)
+        for i, name in enumerate(self.outputs):
+            ax = axes[i, 0]
+            s = 180 / math.pi if name in ANGLE_CHANNELS else 1.0
+            unit = {"p": "deg/s", "q": "deg/s", "r": "deg/s"}.get(name, "deg" if name in ANGLE_CHANNELS else "SI")
+            ax.plot(self.time, self.y[:, i] * s, "k", lw=0.9, label="measured")
+            ax.plot(self.time, self.y_hat[:, i] * s, "r--", lw=0.9, label="model")
+            flag = "  FLAGGED" if name in self.flagged else ""
+            ax.set_ylabel(f"{name} [{unit}]")
+            ax.set_title(f"{name}: TIC {self.tic[name]:.3f}{flag}", fontsize=8, loc="right")
+        axes[0, 0].legend(loc="upper left", fontsize=8)
+        axes[-1, 0].set_xlabel("time [s]")
+        fig.suptitle(f"{title} (window {self.window_s or 'whole segment'} s, J_rms {self.j_rms:.2f})", fontsize=9)
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=90)
+        plt.close(fig)
+        return buf.getvalue()
+
+
+def flight_table(flight: Any, t_start: float | None = None, t_end: float | None = None):
+    """The flight's uniform table (a Flight or a DataFrame) cut to [t_start, t_end], psi unwrapped."""
+    df = flight.uniform if hasattr(flight, "uniform") else flight
+    if "time" not in df:
+        raise IdentificationError("flight table has no 'time' column")
+    t = np.asarray(df["time"], float)
+    sel = np.ones(len(t), bool)
+    if t_start is not None:
+        sel &= t >= t_start
+    if t_end is not None:
+        sel &= t <= t_end
+    out = df[sel].reset_index(drop=True).copy()
+    if len(out) < 10:
+        raise IdentificationError(f"flight segment [{t_start}, {t_end}] s has only {len(out)} samples")
+    if "psi" in out:
+        out["psi"] = np.unwrap(np.asarray(out["psi"], float))
+    return out
+
+
+def _model_trim(model: Any, kind: str, names: Sequence[str]) -> np.ndarray:
+    tr = (getattr(model, "trim", None) or {}).get(kind, {}) or {}
+    return np.array([float(tr.get(n, 0.0)) for n in names])
+
+
+def verify(model: Any, flight: Any, outputs: Sequence[str] | None = None, t_start: float | None = None,
+           t_end: float | None = None, window_s: float | None | str = "auto", tic_limit: float = TIC_LIMIT,
+           state_bias: bool = True, max_lag: int = 25, hold: str = "zoh") -> VerificationResult:
+    """Verify ``model`` (an IdentifiedModel) on ``flight`` (Flight or uniform DataFrame), see module docstring.
+
+    outputs : model outputs to compare (default: every model output the flight measures).
+    window_s : re-initialisation window (s); "auto" picks 5 s for unstable models, None = whole segment.
+    hold : how inputs behave between samples: "zoh" (logged actuator commands, piecewise constant) or
+        "linear" (samples of a continuous signal); see :func:`heliid.ident.time.simulate_linear`.
+    """
+    df = flight_table(flight, t_start, t_end)
+    outs = [o for o in (outputs or model.outputs)]
+    unknown = [o for o in outs if o not in model.outputs]
+    if unknown:
+        raise IdentificationError(f"model has no output(s) {', '.join(unknown)} (has {', '.join(model.outputs)})")
+    notes = []
+    missing = [o for o in outs if o not in df]
+    if missing:
+        notes.append(f"outputs not measured in this flight, skipped: {', '.join(missing)}")
+        outs = [o for o in outs if o in df]
+    if not outs:
+        raise IdentificationError("the flight measures none of the model's outputs")
+    absent_in = [i for i in model.inputs if i not in df]
+    if absent_in:
+        raise IdentificationError(f"flight has no input channel(s) {', '.join(absent_in)}")
+    rows = [model.outputs.index(o) for o in outs]
+    C, D = model.C[rows], model.D[rows]
+    t = np.asarray(df["time"], float)
+    u = np.column_stack([np.asarray(df[i], float) for i in model.inputs]) - _model_trim(model, "u", model.inputs)
+    y = np.column_stack([np.asarray(df[o], float) for o in outs])
+    if window_s == "auto":
+        window_s = 5.0 if np.max(np.linalg.eigvals(model.A).real) > 0.05 else None
+    delays = [float(model.input_delay_s.get(i, 0.0)) for i in model.inputs]
+    st = matrix_structure(model.A, model.B, C, D, free=[], states=model.states, inputs=model.inputs, outputs=outs)
+    res = OutputError(st, window_s=window_s, state_bias=state_bias, input_delay_s=delays,
+                      hold=hold).fit(t, u, y)
+    ok = np.all(np.isfinite(res.y_hat), axis=1)
+    ticv = tic(y[ok], res.y_hat[ok])
+    rmse = np.sqrt(np.mean((y[ok] - res.y_hat[ok]) ** 2, axis=0))
+    ra = residual_analysis(y[ok] - res.y_hat[ok], u[ok], max_lag, outs, model.inputs)
+    return VerificationResult(
+        outs, list(model.inputs), t, y, res.y_hat, u, dict(zip(outs, map(float, ticv))),
+        dict(zip(outs, map(float, rmse))), j_rms(y[ok], res.y_hat[ok], outs), tic_limit, window_s, ra,
+        {"output": dict(zip(outs, map(float, res.by))), "state": dict(zip(model.states, map(float, res.bx)))},
+        notes)

@@ -1,0 +1,112 @@
+"""Verification metrics (closed forms) and verification of synthetic models with known truth."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from heliid.errors import IdentificationError
+from heliid.ident.model_file import IdentifiedModel
+from heliid.ident.time import simulate_linear
+from heliid.ident.verify import j_rms, residual_analysis, tic, verify
+
+A = np.array([[0.0, 1.0, 0.0], [0.0, -3.0, 20.0], [0.0, -1.0, -12.0]])  # theta, q, a_s (attitude-like)
+B = np.array([[0.0], [0.0], [6.0]])
+STATES, INPUTS, OUTPUTS = ["theta", "q", "a_s"], ["delta_lon"], ["theta", "q"]
+C = np.array([[1.0, 0, 0], [0, 1.0, 0]])
+
+
+def test_tic_closed_forms():
+    rng = np.random.default_rng(0)
+    y = rng.normal(size=(500, 2))
+    np.testing.assert_allclose(tic(y, y), 0.0)
+    np.testing.assert_allclose(tic(y, np.zeros_like(y)), 1.0)
+    np.testing.assert_allclose(tic(y, -y), 1.0)
+    for c in (0.5, 2.0, 0.9):
+        np.testing.assert_allclose(tic(y, c * y), abs(1 - c) / (1 + c))
+
+
+def test_j_rms_units():
+    y = np.zeros((10, 2))
+    yh = np.column_stack([np.full(10, np.radians(1.0)), np.full(10, 0.3048)])  # 1 deg and 1 ft/s errors
+    assert j_rms(y, yh, ["phi", "u"]) == pytest.approx(1.0)
+
+
+def test_residual_whiteness_detects_colour():
+    rng = np.random.default_rng(1)
+    e = rng.normal(size=(3000, 1))
+    u = rng.normal(size=(3000, 1))
+    ra = residual_analysis(e, u)
+    assert ra.white[0] and ra.outside_auto[0] <= 0.15 and ra.outside_cross[0, 0] <= 0.15
+    ar = np.zeros(3000)
+    for k in range(1, 3000):
+        ar[k] = 0.8 * ar[k - 1] + e[k, 0]
+    ra2 = residual_analysis(ar[:, None], u)
+    assert not ra2.white[0] and ra2.outside_auto[0] > 0.5
+    # residual containing the input: cross-correlation flagged at lag 0
+    ra3 = residual_analysis(e + 0.5 * u, u)
+    assert abs(ra3.crosscorr[0, 0, 25]) > 5 * ra3.bound
+
+
+def _flight(A, B, seed=0, T=40.0):
+    rng = np.random.default_rng(seed)
+    tf = np.arange(0, T, 1e-3)
+    u = np.zeros(len(tf))
+    for t0 in np.arange(2.0, T - 5, 6.0):  # 3-2-1-1 sequences
+        for a, b, s in ((0, 3, 1), (3, 5, -1), (5, 6, 1), (6, 7, -1)):
+            u[(tf >= t0 + 0.24 * a - 1e-9) & (tf < t0 + 0.24 * b - 1e-9)] = 0.02 * s  # on the 50 Hz grid
+    y = simulate_linear(A, B, C, np.zeros((2, 1)), u[:, None] + 0.01, 1e-3)[::20]
+    t, u = tf[::20], u[::20] + 0.01  # trim input 0.01
+    y = y + rng.normal(0, [0.0005, 0.003], y.shape) + [0.02, 0.0]
+    return pd.DataFrame({"time": t, "theta": y[:, 0], "q": y[:, 1], "delta_lon": u})
+
+
+def _model(A, B):
+    return IdentifiedModel(A=A, B=B, C=C, D=np.zeros((2, 1)), states=STATES, inputs=INPUTS, outputs=OUTPUTS,
+                           trim={"u": {"delta_lon": 0.01}})
+
+
+def test_verify_correct_model_passes_with_white_residuals():
+    df = _flight(A, B)
+    res = verify(_model(A, B), df, window_s=None)
+    assert res.passed
+    # a correct model's TIC is noise-limited: rms(noise) / (rms(y) + rms(y_hat))
+    q = df["q"].to_numpy()
+    noise_tic = 0.003 / (np.sqrt(np.mean(q**2)) + np.sqrt(np.nanmean(res.y_hat[:, 1] ** 2)))
+    assert res.tic["q"] == pytest.approx(noise_tic, rel=0.15)
+    assert all(res.residuals.white)
+    assert res.rms_error["q"] == pytest.approx(0.003, rel=0.15)
+
+
+def test_verify_wrong_model_is_worse_and_coloured_and_flagged():
+    df = _flight(A, B)
+    good = verify(_model(A, B), df, window_s=None)
+    Bw = B * 0.5
+    Aw = A.copy()
+    Aw[1, 2] = 8.0
+    bad = verify(_model(Aw, Bw), df, window_s=None)
+    assert bad.tic["q"] > 3 * good.tic["q"]
+    assert not any(bad.residuals.white)
+    assert "q" in bad.flagged or bad.tic["q"] > 0.1
+    worse = verify(_model(Aw, -Bw), df, window_s=None)
+    assert not worse.passed and "q" in worse.flagged
+
+
+def test_verify_unstable_model_uses_windows():
+    Au = A.copy()
+    Au[1, 0] = 2.0  # pitch divergence
+    assert np.max(np.linalg.eigvals(Au).real) > 0.05
+    df = _flight(Au, B, T=30.0)
+    res = verify(_model(Au, B), df)
+    assert res.window_s == 5.0 and res.passed
+    png = res.plot_png()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_verify_bad_inputs():
+    df = _flight(A, B).drop(columns=["delta_lon"])
+    with pytest.raises(IdentificationError, match="no input channel"):
+        verify(_model(A, B), df)
+    with pytest.raises(IdentificationError, match="only"):
+        verify(_model(A, B), _flight(A, B), t_start=1e6)
+    res = verify(_model(A, B), _flight(A, B).drop(columns=["q"]), window_s=None)
+    assert res.outputs == ["theta"] and "not measured" in res.notes[0]
