@@ -1,0 +1,93 @@
+"""Per-phase flight metrics on synthetic tables with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from heliid.validate.metrics import flight_phases, phase_metrics
+
+SEGS = [{"kind": "manoeuvre", "name": "x", "t_start": 0, "t_end": 40},
+        {"kind": "phase", "name": "takeoff", "t_start": 0.0, "t_end": 10.0},
+        {"kind": "phase", "name": "hover", "t_start": 10.0, "t_end": 20.0},
+        {"kind": "phase", "name": "turn", "t_start": 20.0, "t_end": 25.0},
+        {"kind": "phase", "name": "hover", "t_start": 25.0, "t_end": 30.0},
+        {"kind": "phase", "name": "landing", "t_start": 30.0, "t_end": 40.0}]
+
+
+def _tables():
+    t = np.arange(0, 40, 0.01)
+    n = t.size
+    truth = pd.DataFrame({"time": t, "pos_n": np.zeros(n), "pos_e": np.zeros(n), "pos_d": -np.ones(n),
+                          "phi": np.zeros(n), "theta": np.zeros(n), "psi": np.zeros(n),
+                          "p": np.zeros(n), "q": np.zeros(n), "r": np.zeros(n), "vel_d": np.zeros(n)})
+    ref = pd.DataFrame({"time": t, "pos_n": np.zeros(n), "pos_e": np.zeros(n), "pos_d": -np.ones(n),
+                        "psi": np.zeros(n)})
+    hov = (t >= 10) & (t < 20)
+    truth.loc[hov, "phi"] = np.radians(2.0) * np.sin(2 * np.pi * 1.0 * t[hov])  # rms 2/sqrt2 deg
+    truth.loc[hov, "pos_n"] = 0.03  # 3 cm north
+    truth.loc[hov, "pos_e"] = 0.04  # 4 cm east: 5 cm horizontal
+    # turn: reference psi ramps 0 -> 90 deg; the truth overshoots to 99 deg at t = 26
+    turn = (t >= 20) & (t < 25)
+    ref.loc[turn, "psi"] = np.radians(90.0) * (t[turn] - 20) / 5
+    ref.loc[t >= 25, "psi"] = np.radians(90.0)
+    truth["psi"] = ref["psi"]
+    truth.loc[(t >= 25.5) & (t < 26.5), "psi"] = np.radians(99.0)
+    # landing: descends 1 m -> 0.2 m at 0.2 m/s from t = 31 (touchdown at t = 35)
+    land = t >= 31
+    h = np.maximum(1.0 - 0.2 * (t - 31), 0.2)
+    truth.loc[land, "pos_d"] = -h[land]
+    truth.loc[land & (h > 0.2), "vel_d"] = 0.2
+    act = pd.DataFrame({"time": t, "delta_lat": 0.01 * t, "delta_lon": np.zeros(n), "delta_ped": np.zeros(n),
+                        "delta_col": np.zeros(n)})
+    act.loc[(t >= 12) & (t < 14), "delta_lon"] = 0.3  # at the limit for 2 s
+    return truth, act, ref
+
+
+def test_phase_metrics_recover_known_values():
+    truth, act, ref = _tables()
+    rows = {r["phase"]: r for r in phase_metrics(truth, act, ref, None, SEGS, 40.0, u_min=np.full(4, -0.3),
+                                                    u_max=np.full(4, 0.3))}
+    assert list(rows) == ["takeoff", "hover", "turn", "hover_2", "landing", "whole"]
+    hv = rows["hover"]
+    assert hv["phi_err_rms_deg"] == pytest.approx(2 / math.sqrt(2), rel=1e-3)
+    assert hv["phi_err_peak_deg"] == pytest.approx(2.0, rel=1e-3)
+    assert hv["phi_reference"] == "phase_median"
+    assert hv["pos_h_rms_cm"] == pytest.approx(5.0, rel=1e-9)
+    assert hv["pos_h_max_cm"] == pytest.approx(5.0, rel=1e-9)
+    assert hv["saturation_s"] == pytest.approx(2.0, abs=0.02)
+    assert hv["delta_lat_rate_rms_rad_s"] == pytest.approx(0.01, rel=1e-6)
+    assert rows["turn"]["heading_overshoot_pct"] == pytest.approx(10.0, rel=1e-6)
+    assert rows["landing"]["touchdown_speed_m_s"] == pytest.approx(0.2, rel=1e-6)
+    assert rows["landing"]["touchdown_time_s"] == pytest.approx(35.0 - 0.05, abs=0.02)
+    assert rows["hover"]["bounds_held"] is None  # not logged
+
+
+def test_commanded_attitude_and_prescribed_bounds_from_controller_log():
+    truth, act, ref = _tables()
+    t = truth["time"].to_numpy()
+    ctrl = pd.DataFrame({"time": t, "phi_cmd": truth["phi"].to_numpy() - np.radians(1.0),
+                         "theta_cmd": np.zeros(t.size), "e_x": 0.5 * np.sin(t), "e_y": np.zeros(t.size),
+                         "e_z": np.where((t > 31) & (t < 32), 1.2, 0.1)})
+    rows = {r["phase"]: r for r in phase_metrics(truth, act, ref, ctrl, SEGS, 40.0)}
+    assert rows["hover"]["phi_reference"] == "commanded"
+    assert rows["hover"]["phi_err_rms_deg"] == pytest.approx(1.0, rel=1e-9)
+    assert rows["hover"]["bounds_held"] is True
+    assert rows["landing"]["bounds_held"] is False
+    assert rows["landing"]["bounds_max_abs_e"] == pytest.approx(1.2)
+
+
+def test_failed_flight_is_cut_at_the_failure_time():
+    truth, act, ref = _tables()
+    keep = truth["time"] < 22.0
+    rows = {r["phase"]: r for r in phase_metrics(truth[keep], act[keep], ref, None, SEGS, 40.0,
+                                                    failure={"time": 22.0, "cause": "crash"})}
+    assert rows["hover"]["complete"] and not rows["turn"]["complete"] and rows["turn"]["flown"]
+    assert not rows["landing"]["flown"] and "phi_err_rms_deg" not in rows["landing"]
+
+
+def test_flight_without_phases_is_one_phase():
+    assert flight_phases([], 12.0) == [{"name": "flight", "t_start": 0.0, "t_end": 12.0}]
