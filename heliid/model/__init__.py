@@ -4,6 +4,7 @@ See ``docs/model.md`` (equations to functions, parameters, deviations) and ``doc
 """
 
 from heliid.model.dynamics import outputs, rhs, rhs_body_wind, rhs_outputs
+from heliid.model.linearize import LinearModel, linearize
 from heliid.model.params import N_PARAMS, PARAM_NAMES, HelicopterParams, param_sources, param_units
 from heliid.model.rotations import euler_rate_matrix, euler_rates, rotation_nb, rotation_nb_into
 from heliid.model.states import (
@@ -19,7 +20,7 @@ from heliid.model.trim import TrimPoint, trim
 
 __all__ = [
     "HelicopterParams", "PARAM_NAMES", "N_PARAMS", "param_units", "param_sources",
-    "trim", "TrimPoint",
+    "trim", "TrimPoint", "linearize", "LinearModel",
     "rhs", "rhs_body_wind", "rhs_outputs", "outputs",
     "rotation_nb", "euler_rate_matrix", "rotation_nb_into", "euler_rates",
     "STATE_NAMES", "INPUT_NAMES", "OUTPUT_NAMES", "WIND_NAMES", "N_STATES", "N_INPUTS", "N_OUTPUTS",
