@@ -1,0 +1,448 @@
+"""Model structures for grey-box identification, as small declarative definitions.
+
+A structure is the linear descriptor system (frequency or time domain)::
+
+    M x' = F x + G u(t - tau),      y = H0 x + H1 x'
+
+with named states, inputs (one delay per input) and outputs. Every matrix entry is either a constant
+(``base`` matrices) or a parameter; a parameter may occupy several entries (``entries``: matrix, row,
+column, scale), so every structure is *linear in its parameters*: ``X = base_X + sum_i value_i * E_i``.
+That is what MODEL.json's ``parameter_map`` records, and why covariance sampling needs no code.
+
+API used by the frequency-domain fit and by the time-domain (output-error) engineer::
+
+    s = get_structure("paper9", params=None, linear=None)   # start values from heliid.model if given
+    s.names                       # all parameter names (matrix parameters, then delays "tau_<input>")
+    s.free_names                  # the free ones, in optimisation order
+    theta = s.free_vector()       # their current values; s.bounds() -> (lower, upper) arrays
+    vals = s.values_with(theta)   # full vector over s.names
+    M, F, G, H0, H1 = s.matrices(vals)          # numpy arrays (vals: full vector or {name: value})
+    tau = s.delays(vals)          # seconds per input, array in s.inputs order
+    A, B, C, D = s.state_space(vals)            # A = M^-1 F, B = M^-1 G, C = H0 + H1 A, D = H1 B
+    T = s.frequency_response(w, vals)           # complex [freq, output, input], delays included
+    s2 = s.with_values({...}).with_free([...])  # copies; s.fix([...]) too
+
+Shipped: ``paper9`` (eq. 19 states phi, theta, p, q, a_s, b_s, r, yaw_int, psi; flapping hidden, yaw gyro
+PI integrator as a state, eq. 17) and ``hover`` (adds u, v, w: Mettler-style coupled rotor-fuselage
+model with speed derivatives, heave and yaw couplings). Start values: from a linear model (heliid.model's
+``linearize(...).reduce(...)``) where one is given, else from the closed forms of the paper with
+:class:`heliid.model.HelicopterParams` (eqs. 9, 14, 15, 16, 17).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from heliid.errors import IdentificationError
+
+__all__ = ["Param", "Structure", "get_structure", "paper9", "hover", "STRUCTURES"]
+
+MATS = ("M", "F", "G", "H0", "H1")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One identified quantity.
+
+    entries : ((matrix, row, col, scale), ...) with row/col as names (state/input/output) or indices.
+        Empty for a delay (``delay_of`` names its input).
+    removable : structure reduction may fix it at 0 (a derivative); otherwise it is fixed at its value.
+    """
+
+    name: str
+    value: float
+    entries: tuple = ()
+    lower: float = -math.inf
+    upper: float = math.inf
+    free: bool = True
+    unit: str = ""
+    description: str = ""
+    removable: bool = True
+    delay_of: str | None = None
+
+
+@dataclass
+class Structure:
+    name: str
+    states: list[str]
+    inputs: list[str]
+    outputs: list[str]
+    params: list[Param]
+    base: dict[str, np.ndarray] = field(default_factory=dict)
+    trim: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        n, m, p = len(self.states), len(self.inputs), len(self.outputs)
+        shapes = {"M": (n, n), "F": (n, n), "G": (n, m), "H0": (p, n), "H1": (p, n)}
+        base = {}
+        for k, shp in shapes.items():
+            v = self.base.get(k)
+            if v is None:
+                v = np.eye(n) if k == "M" else np.zeros(shp)
+            v = np.asarray(v, dtype=float)
+            if v.shape != shp:
+                raise IdentificationError(f"structure {self.name}: base {k} has shape {v.shape}, expected {shp}")
+            base[k] = v
+        self.base = base
+        names = [q.name for q in self.params]
+        if len(set(names)) != len(names):
+            raise IdentificationError(f"structure {self.name}: duplicate parameter names")
+        # compile entries into index arrays per matrix
+        self._idx = {k: ([], [], [], []) for k in MATS}  # param index, row, col, scale
+        for i, q in enumerate(self.params):
+            if q.delay_of is not None and q.delay_of not in self.inputs:
+                raise IdentificationError(f"structure {self.name}: delay {q.name} of unknown input {q.delay_of}")
+            for mat, row, col, scale in q.entries:
+                r, c = self._rc(mat, row, col, q.name)
+                lst = self._idx[mat]
+                lst[0].append(i)
+                lst[1].append(r)
+                lst[2].append(c)
+                lst[3].append(float(scale))
+        self._idx = {k: tuple(np.asarray(a, dtype=float if j == 3 else int) for j, a in enumerate(v))
+                     for k, v in self._idx.items()}
+
+    def _rc(self, mat: str, row, col, pname: str) -> tuple[int, int]:
+        if mat not in MATS:
+            raise IdentificationError(f"structure {self.name}: parameter {pname} in unknown matrix {mat}")
+        rows = self.outputs if mat in ("H0", "H1") else self.states
+        cols = self.inputs if mat == "G" else self.states
+
+        def look(v, names, what):
+            if isinstance(v, str):
+                if v not in names:
+                    raise IdentificationError(f"structure {self.name}: parameter {pname}: no {what} {v!r}")
+                return names.index(v)
+            return int(v)
+
+        return look(row, rows, "row"), look(col, cols, "column")
+
+    # ------------------------------------------------------------- parameters
+    @property
+    def names(self) -> list[str]:
+        return [q.name for q in self.params]
+
+    @property
+    def free_names(self) -> list[str]:
+        return [q.name for q in self.params if q.free]
+
+    def param(self, name: str) -> Param:
+        for q in self.params:
+            if q.name == name:
+                return q
+        raise IdentificationError(f"structure {self.name} has no parameter {name!r} (has {', '.join(self.names)})")
+
+    def vector(self) -> np.ndarray:
+        return np.array([q.value for q in self.params])
+
+    def free_vector(self) -> np.ndarray:
+        return np.array([q.value for q in self.params if q.free])
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        fr = [q for q in self.params if q.free]
+        return np.array([q.lower for q in fr]), np.array([q.upper for q in fr])
+
+    def values_with(self, theta_free: Sequence[float]) -> np.ndarray:
+        v = self.vector()
+        v[[i for i, q in enumerate(self.params) if q.free]] = np.asarray(theta_free, dtype=float)
+        return v
+
+    def _full(self, values) -> np.ndarray:
+        if values is None:
+            return self.vector()
+        if isinstance(values, Mapping):
+            v = self.vector()
+            for k, x in values.items():
+                v[self.names.index(self.param(k).name)] = float(x)
+            return v
+        v = np.asarray(values, dtype=float)
+        if v.shape != (len(self.params),):
+            raise IdentificationError(f"structure {self.name}: expected {len(self.params)} values, got {v.shape}")
+        return v
+
+    def with_values(self, values: Mapping[str, float]) -> "Structure":
+        for k in values:
+            self.param(k)
+        return replace(self, params=[replace(q, value=float(values.get(q.name, q.value))) for q in self.params])
+
+    def with_free(self, names: Iterable[str] | None) -> "Structure":
+        """Copy with exactly ``names`` free (None: unchanged)."""
+        if names is None:
+            return self
+        names = set(names)
+        for k in names:
+            self.param(k)
+        return replace(self, params=[replace(q, free=q.name in names) for q in self.params])
+
+    def fix(self, names: Iterable[str], to_zero: bool = False) -> "Structure":
+        names = set(names)
+        return replace(self, params=[replace(q, free=False, value=0.0 if (to_zero and q.removable) else q.value)
+                                     if q.name in names else q for q in self.params])
+
+    # ------------------------------------------------------------- matrices
+    def matrices(self, values=None) -> tuple[np.ndarray, ...]:
+        """(M, F, G, H0, H1) at ``values`` (full vector over :attr:`names`, or a dict; None: current)."""
+        v = self._full(values)
+        out = []
+        for k in MATS:
+            X = self.base[k].copy()
+            pi, r, c, s = self._idx[k]
+            if len(pi):
+                np.add.at(X, (r, c), s * v[pi])
+            out.append(X)
+        return tuple(out)
+
+    def delays(self, values=None) -> np.ndarray:
+        v = self._full(values)
+        tau = np.zeros(len(self.inputs))
+        for i, q in enumerate(self.params):
+            if q.delay_of is not None:
+                tau[self.inputs.index(q.delay_of)] = v[i]
+        return tau
+
+    def state_space(self, values=None) -> tuple[np.ndarray, ...]:
+        M, F, G, H0, H1 = self.matrices(values)
+        A = np.linalg.solve(M, F)
+        B = np.linalg.solve(M, G)
+        return A, B, H0 + H1 @ A, H1 @ B
+
+    def frequency_response(self, w: np.ndarray, values=None, outputs: Sequence[int] | None = None) -> np.ndarray:
+        """Complex response [freq, output, input] including input delays; batched solve over frequency."""
+        M, F, G, H0, H1 = self.matrices(values)
+        tau = self.delays(values)
+        w = np.asarray(w, dtype=float)
+        if outputs is not None:
+            H0, H1 = H0[list(outputs)], H1[list(outputs)]
+        jw = 1j * w[:, None, None]
+        X = np.linalg.solve(jw * M[None] - F[None], np.broadcast_to(G, (len(w),) + G.shape).astype(complex))
+        Y = H0[None] @ X + jw * (H1[None] @ X)
+        return Y * np.exp(-1j * np.outer(w, tau))[:, None, :]
+
+    def parameter_map(self) -> list[dict[str, Any]]:
+        """Where each matrix parameter sits in A, B, C, D (valid when M = I and H1 = 0, as shipped)."""
+        out = []
+        for q in self.params:
+            for mat, row, col, scale in q.entries:
+                r, c = self._rc(mat, row, col, q.name)
+                target = {"F": "A", "G": "B", "H0": "C"}.get(mat)
+                if target is None:
+                    continue
+                out.append({"parameter": q.name, "matrix": target, "row": r, "col": c, "scale": float(scale)})
+        return out
+
+    def is_standard(self) -> bool:
+        """M = I and H1 = 0 with no parameters in them (parameter_map then holds exactly)."""
+        return (np.allclose(self.base["M"], np.eye(len(self.states))) and not np.any(self.base["H1"])
+                and len(self._idx["M"][0]) == 0 and len(self._idx["H1"][0]) == 0)
+
+
+# ----------------------------------------------------------------------------------------------- builders
+def _physical_defaults(params) -> dict[str, float]:
+    """Closed-form start values from the paper (hover, T = m g)."""
+    if params is None:
+        try:
+            from heliid.model import HelicopterParams  # type: ignore
+
+            params = HelicopterParams.paper()
+        except Exception:  # model stage not available: Table 1 + ERRATA numbers
+            params = None
+    g = lambda k, d: float(getattr(params, k, d)) if params is not None else d  # noqa: E731
+    mass, Jx, Jy, Jz = g("mass", 7.6), g("Jx", 0.19), g("Jy", 0.46), g("Jz", 0.31)
+    grav, lock, om, R = g("g", 9.81), g("lock_number", 1.131), g("omega_mr", 175.2), g("R_mr", 0.82)
+    e, kb, lhg, Ib = g("e_mr", 0.0), g("k_beta", 54.0), g("l_hg", 0.25), g("I_beta", 0.0913)
+    sense = g("rotor_sense", 1.0)
+    T = mass * grav
+    tau = 48 * R / (lock * om * (3 * R - 8 * e))  # eq. 14
+    Ab = sense * 8 * kb / (lock * om**2 * Ib)  # eq. 16, sign with rotor sense
+    # tail rotor control power (momentum theory, hover, half the blade-element slope for inflow)
+    n_tr, R_tr, c_tr, a_tr, rho = g("n_tr", 4.66), g("R_tr", 0.135), g("c_tr", 0.031), g("a_tr", 5.5), g("rho", 1.225)
+    b_tr, l_tr = g("b_tr", 2.0), g("l_tr", 0.96)
+    om_tr = n_tr * om
+    dT_dth = 0.5 * (2 / 3) * om_tr * R_tr * rho * om_tr * R_tr**2 * a_tr * b_tr * c_tr / 4
+    N_d = dT_dth * l_tr / Jz * g("k_ped", 1.0)
+    kp, ki, Ka = g("gyro_kp", 0.08), g("gyro_ki", 0.25), g("gyro_Ka", 2.0)
+    return {
+        "L_b": (kb + T * lhg) / Jx,  # eq. 9 linearized: L = (k_beta + T l_hg) sin b_s
+        "M_a": (kb + T * lhg) / Jy,
+        "inv_tau": 1.0 / tau,
+        "A_b": Ab,
+        "B_a": -Ab,  # eq. 16: A_b = -B_a
+        "B_lat": g("k_lat", 0.53) / tau,  # eqs. 13, 15
+        "A_lon": g("k_lon", 0.54) / tau,
+        "N_r": -N_d * kp - 0.5,  # eq. 17 loop closed through the tail rotor, small bare damping
+        "N_yi": N_d * ki,
+        "N_ped": N_d * kp * Ka,
+        "K_a": Ka,
+        "N_col": -2.0,
+        "X_a": -grav, "Y_b": grav, "X_u": -0.05, "Y_v": -0.1, "Z_w": -0.7, "Z_col": -T / mass * 3.77 * 1.5,
+        "L_u": -0.1, "L_v": 0.1, "M_u": 0.1, "M_v": -0.1, "A_u": 0.0, "B_v": 0.0, "N_v": 0.5, "N_w": 0.0,
+        "_tau": tau, "_N_d": N_d,
+    }
+
+
+def _from_linear(linear, states, inputs) -> dict[tuple[str, str, str], float]:
+    """Entries of a heliid.model LinearModel (A, B with state/input names) keyed by (matrix, row, col)."""
+    A, B = np.asarray(linear.A), np.asarray(linear.B)
+    sn = list(getattr(linear, "states", None) or linear.state_names)
+    un = list(getattr(linear, "inputs", None) or linear.input_names)
+    out = {}
+    for r in states:
+        if r not in sn:
+            continue
+        for c in states:
+            if c in sn:
+                out[("F", r, c)] = float(A[sn.index(r), sn.index(c)])
+        for c in inputs:
+            if c in un:
+                out[("G", r, c)] = float(B[sn.index(r), un.index(c)])
+    return out
+
+
+def _build(name, states, inputs, outputs, spec, fixed, start, linear, free, description, delays=True,
+           tau_max=0.2):
+    """spec: [(param, matrix, row, col, default_free, removable, unit, description)]."""
+    lin = _from_linear(linear, states, inputs) if linear is not None else {}
+    n, m = len(states), len(inputs)
+    F = np.zeros((n, n))
+    G = np.zeros((n, m))
+    H0 = np.zeros((len(outputs), n))
+    for j, o in enumerate(outputs):
+        if o in states:
+            H0[j, states.index(o)] = 1.0
+    entries_of = {q[0]: TIES.get(q[0], ((q[1], q[2], q[3], 1.0),)) for q in spec}
+    covered = {(e[0], e[1], e[2]) for ents in entries_of.values() for e in ents}
+    for (mat, r, c), v in fixed.items():
+        X = F if mat == "F" else G
+        X[states.index(r), (states if mat == "F" else inputs).index(c)] = lin.get((mat, r, c), v)
+    if lin:  # fixed entries not in the declarative list take the physical model's values (e.g. small couplings)
+        for (mat, r, c), v in lin.items():
+            if (mat, r, c) not in covered and (mat, r, c) not in fixed:
+                X = F if mat == "F" else G
+                X[states.index(r), (states if mat == "F" else inputs).index(c)] = v
+    params = []
+    for pname, _mat, _r, _c, dfree, removable, unit, desc in spec:
+        ents = entries_of[pname]
+        key = tuple(ents[0][:3])
+        v = lin[key] / ents[0][3] if key in lin else start.get(pname, 0.0)
+        lower = 0.0 if pname in TIES else -math.inf
+        params.append(Param(pname, float(v), ents, lower=lower, free=dfree, removable=removable, unit=unit,
+                            description=desc))
+    if delays:
+        for u in inputs:
+            params.append(Param(f"tau_{u.removeprefix('delta_')}", 0.02, (), 0.0, tau_max, True, "s",
+                                f"equivalent time delay of {u}", False, u))
+    s = Structure(name, list(states), list(inputs), list(outputs), params,
+                  {"F": F, "G": G, "H0": H0}, description=description)
+    return s.with_free(free) if free is not None else s
+
+
+#: one parameter, several entries: 1/tau_mr on both flapping equations (eq. 13)
+TIES = {"inv_tau": (("F", "a_s", "a_s", -1.0), ("F", "b_s", "b_s", -1.0))}
+
+INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
+
+
+def paper9(params=None, linear=None, free: Iterable[str] | None = None, outputs: Sequence[str] | None = None,
+           trim_attitude: tuple[float, float] = (0.0, 0.0)) -> Structure:
+    """The paper's 9-state attitude model (eq. 19), flapping a_s, b_s hidden, yaw-gyro integrator state.
+
+    params : HelicopterParams for start values (default: the paper's); linear : a LinearModel with the
+    same state names (e.g. ``linearize(p, trim).reduce("paper9")``) whose entries override the start
+    values and fill every non-parameter entry (kinematics at the trim attitude, small couplings).
+    """
+    states = ["phi", "theta", "p", "q", "a_s", "b_s", "r", "yaw_int", "psi"]
+    outputs = list(outputs or ["phi", "theta", "p", "q", "r"])
+    d = _physical_defaults(params)
+    phi0, th0 = trim_attitude
+    fixed = {  # Euler kinematics (eq. 4) linearized at the trim attitude; flapping rate coupling (eq. 13)
+        ("F", "phi", "p"): 1.0, ("F", "phi", "q"): math.sin(phi0) * math.tan(th0),
+        ("F", "phi", "r"): math.cos(phi0) * math.tan(th0),
+        ("F", "theta", "q"): math.cos(phi0), ("F", "theta", "r"): -math.sin(phi0),
+        ("F", "psi", "q"): math.sin(phi0) / math.cos(th0), ("F", "psi", "r"): math.cos(phi0) / math.cos(th0),
+        ("F", "a_s", "q"): -1.0, ("F", "b_s", "p"): -1.0,  # eq. 13
+        ("F", "yaw_int", "r"): -1.0,  # eq. 17: integrator of (K_a delta_ped - r)
+    }
+    spec = [
+        ("L_b", "F", "p", "b_s", True, False, "1/s^2", "roll moment per lateral flapping (k_beta + T l_hg)/Jx, eq. 9"),
+        ("M_a", "F", "q", "a_s", True, False, "1/s^2", "pitch moment per longitudinal flapping, eq. 9"),
+        ("inv_tau", "F", "a_s", "a_s", True, False, "1/s", "1/tau_mr, rotor flapping time constant, eq. 14"),
+        ("A_b", "F", "a_s", "b_s", True, True, "1/s", "flapping cross-coupling, eq. 16"),
+        ("B_a", "F", "b_s", "a_s", True, True, "1/s", "flapping cross-coupling, eq. 16"),
+        ("B_lat", "G", "b_s", "delta_lat", True, False, "1/s", "k_lat / tau_mr, eqs. 13, 15"),
+        ("A_lon", "G", "a_s", "delta_lon", True, False, "1/s", "k_lon / tau_mr, eqs. 13, 15"),
+        ("N_r", "F", "r", "r", True, False, "1/s", "yaw damping with the gyro P loop, eq. 17"),
+        ("N_yi", "F", "r", "yaw_int", True, False, "1/s^2", "yaw moment per gyro integrator state, eq. 17"),
+        ("N_ped", "G", "r", "delta_ped", True, False, "1/s^2", "yaw control power through the gyro, eq. 17"),
+        ("K_a", "G", "yaw_int", "delta_ped", True, False, "1/s", "gyro command gain K_a, eq. 17"),
+        ("N_col", "G", "r", "delta_col", True, True, "1/s^2", "yaw moment per collective (rotor torque), eq. 9"),
+        ("L_yi", "F", "p", "yaw_int", False, True, "1/s^2", "roll moment from tail-rotor thrust, eq. 12"),
+        ("L_r", "F", "p", "r", False, True, "1/s", "roll moment from tail-rotor thrust, eq. 12"),
+        ("L_ped", "G", "p", "delta_ped", False, True, "1/s^2", "roll moment from tail-rotor thrust, eq. 12"),
+        ("L_a", "F", "p", "a_s", False, True, "1/s^2", "roll moment per longitudinal flapping"),
+        ("M_b", "F", "q", "b_s", False, True, "1/s^2", "pitch moment per lateral flapping"),
+    ]
+    return _build("paper9", states, INPUTS, outputs, spec, fixed, d, linear, free,
+                  "9-state attitude model of eq. 19 (flapping hidden, yaw gyro integrator state)")
+
+
+def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: Sequence[str] | None = None,
+          trim_attitude: tuple[float, float] = (0.0, 0.0)) -> Structure:
+    """Hover model with u, v, w: Mettler-style coupled rotor-fuselage structure (12 states)."""
+    states = ["u", "v", "w", "phi", "theta", "psi", "p", "q", "r", "a_s", "b_s", "yaw_int"]
+    outputs = list(outputs or ["u", "v", "w", "phi", "theta", "p", "q", "r"])
+    d = _physical_defaults(params)
+    grav = 9.81 if params is None else float(getattr(params, "g", 9.81))
+    phi0, th0 = trim_attitude
+    fixed = {
+        ("F", "u", "theta"): -grav * math.cos(th0), ("F", "v", "phi"): grav * math.cos(phi0) * math.cos(th0),
+        ("F", "phi", "p"): 1.0, ("F", "theta", "q"): math.cos(phi0), ("F", "psi", "r"): math.cos(phi0) / math.cos(th0),
+        ("F", "a_s", "q"): -1.0, ("F", "b_s", "p"): -1.0, ("F", "yaw_int", "r"): -1.0,
+    }
+    spec = [
+        ("X_u", "F", "u", "u", True, True, "1/s", "longitudinal drag"),
+        ("X_a", "F", "u", "a_s", True, False, "m/s^2", "longitudinal force per flapping (-T/m), eq. 9"),
+        ("Y_v", "F", "v", "v", True, True, "1/s", "lateral drag"),
+        ("Y_b", "F", "v", "b_s", True, False, "m/s^2", "lateral force per flapping (T/m), eq. 9"),
+        ("Z_w", "F", "w", "w", True, True, "1/s", "heave damping"),
+        ("Z_col", "G", "w", "delta_col", True, False, "m/s^2", "heave control power, eq. 8"),
+        ("L_u", "F", "p", "u", True, True, "1/(m s)", "roll moment per forward speed"),
+        ("L_v", "F", "p", "v", True, True, "1/(m s)", "roll moment per side speed (dihedral)"),
+        ("M_u", "F", "q", "u", True, True, "1/(m s)", "pitch moment per forward speed"),
+        ("M_v", "F", "q", "v", True, True, "1/(m s)", "pitch moment per side speed"),
+        ("L_b", "F", "p", "b_s", True, False, "1/s^2", "roll moment per lateral flapping, eq. 9"),
+        ("M_a", "F", "q", "a_s", True, False, "1/s^2", "pitch moment per longitudinal flapping, eq. 9"),
+        ("inv_tau", "F", "a_s", "a_s", True, False, "1/s", "1/tau_mr, eq. 14"),
+        ("A_b", "F", "a_s", "b_s", True, True, "1/s", "flapping cross-coupling, eq. 16"),
+        ("B_a", "F", "b_s", "a_s", True, True, "1/s", "flapping cross-coupling, eq. 16"),
+        ("B_lat", "G", "b_s", "delta_lat", True, False, "1/s", "k_lat / tau_mr, eqs. 13, 15"),
+        ("A_lon", "G", "a_s", "delta_lon", True, False, "1/s", "k_lon / tau_mr, eqs. 13, 15"),
+        ("N_r", "F", "r", "r", True, False, "1/s", "yaw damping with gyro P loop, eq. 17"),
+        ("N_yi", "F", "r", "yaw_int", True, False, "1/s^2", "gyro integrator, eq. 17"),
+        ("N_ped", "G", "r", "delta_ped", True, False, "1/s^2", "yaw control power, eq. 17"),
+        ("K_a", "G", "yaw_int", "delta_ped", True, False, "1/s", "gyro command gain, eq. 17"),
+        ("N_col", "G", "r", "delta_col", True, True, "1/s^2", "torque coupling, eq. 9"),
+        ("N_v", "F", "r", "v", True, True, "1/(m s)", "weathercock stability (tail rotor), eq. 12"),
+        ("N_w", "F", "r", "w", False, True, "1/(m s)", "yaw per heave velocity (torque)"),
+        ("A_u", "F", "a_s", "u", False, True, "rad s/m", "speed flapping (ERRATA eq. 13)"),
+        ("B_v", "F", "b_s", "v", False, True, "rad s/m", "speed flapping (ERRATA eq. 13)"),
+    ]
+    return _build("hover", states, INPUTS, outputs, spec, fixed, d, linear, free,
+                  "hover model with translational velocities (Mettler-style rotor-fuselage coupling)")
+
+
+STRUCTURES = {"paper9": paper9, "hover": hover}
+
+
+def get_structure(name: str | Structure, **kwargs) -> Structure:
+    """A shipped structure by name (``paper9``, ``hover``), or a Structure passed through."""
+    if isinstance(name, Structure):
+        return name
+    try:
+        return STRUCTURES[name](**kwargs)
+    except KeyError:
+        raise IdentificationError(f"unknown model structure {name!r} (known: {', '.join(STRUCTURES)})") from None

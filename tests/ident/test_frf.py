@@ -1,0 +1,160 @@
+"""FRF estimation against independent oracles: scipy.signal.csd/coherence, known linear systems."""
+
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import signal
+
+from heliid.errors import DataQualityWarning, IdentificationError
+from heliid.ident.frf import FRF, _effective_averages, compute_frfs, load_frf, window_lengths
+
+
+def _df(t, **cols):
+    return pd.DataFrame({"time": t, **cols})
+
+
+def _lowpass_system(u, dt, wn=6.0, zeta=0.4):
+    """y = wn^2/(s^2 + 2 zeta wn s + wn^2) u, discretised with the bilinear transform (prewarped at wn)."""
+    b, a = signal.bilinear([wn**2], [1, 2 * zeta * wn, wn**2], fs=1 / dt)
+    return signal.lfilter(b, a, u)
+
+
+def test_window_rules():
+    T = window_lengths([120.0, 120.0, 120.0], w_max_rad_s=30.0, n=5)
+    assert len(T) == 5
+    assert T[-1] == pytest.approx(min(120 / 2, 360 / 5))
+    assert T[0] == pytest.approx(20 * 2 * np.pi / 30.0)
+    assert np.all(np.diff(T) > 0)
+    with pytest.raises(IdentificationError, match="too short"):
+        window_lengths([10.0], w_max_rad_s=5.0)
+
+
+def test_matches_scipy_csd_on_fft_bins():
+    """On the FFT bins of one window length, our spectra equal scipy.signal.csd with the same window."""
+    rng = np.random.default_rng(1)
+    dt = 0.05  # 20 Hz: no decimation for w_max = 0.8 * Nyquist / 5 ...
+    n = 4000
+    u = rng.standard_normal(n)
+    y = _lowpass_system(u, dt) + 0.3 * rng.standard_normal(n)
+    t = np.arange(n) * dt
+    L = 400
+    T_w = L * dt
+    bins = np.arange(3, 80)
+    w = 2 * np.pi * bins / T_w
+    frf = compute_frfs(_df(t, u=u, y=y), ["u"], ["y"], w_min_rad_s=w[0], w_max_rad_s=w[-1], n_freq=len(w),
+                       windows_s=[T_w])
+    assert frf.meta["decimated_sample_time_s"] == pytest.approx(dt)  # fs/(5 f_max) < 2: no decimation
+    win = np.hanning(L + 2)[1:-1]
+    ud, yd = signal.detrend(u, type="constant"), signal.detrend(y, type="constant")
+    f, gxy = signal.csd(ud, yd, fs=1 / dt, window=win, noverlap=L - int(round(0.2 * L)), detrend="constant")
+    _, gxx = signal.welch(ud, fs=1 / dt, window=win, noverlap=L - int(round(0.2 * L)), detrend="constant")
+    _, coh = signal.coherence(ud, yd, fs=1 / dt, window=win, noverlap=L - int(round(0.2 * L)), detrend="constant")
+    # our grid is geometric; compare at the grid points that coincide with FFT bins
+    wg = frf.freq_rad_s
+    for k in (0, len(wg) // 2, len(wg) - 1):
+        b = int(round(wg[k] * T_w / (2 * np.pi)))
+        if abs(wg[k] * T_w / (2 * np.pi) - b) > 1e-6:
+            continue
+        H_ref = gxy[b] / gxx[b]
+        assert frf.response[k, 0, 0] == pytest.approx(H_ref, rel=1e-9)
+        assert frf.coherence[k, 0, 0] == pytest.approx(coh[b], rel=1e-9)
+        assert frf.gxx[k, 0] == pytest.approx(gxx[b], rel=1e-9)
+
+
+def test_recovers_known_system_with_decimation_and_gaps():
+    rng = np.random.default_rng(2)
+    dt = 0.005
+    n = 60000
+    u = signal.lfilter([1.0], [1, -0.9], rng.standard_normal(n))
+    y = _lowpass_system(u, dt) + 0.05 * rng.standard_normal(n)
+    t = np.arange(n) * dt
+    t[n // 2:] += 7.0  # a gap in the middle: windows must not straddle it
+    frf = compute_frfs(_df(t, u=u, y=y), ["u"], ["y"], w_max_rad_s=30.0)
+    assert frf.meta["decimated_sample_time_s"] > dt
+    assert len(frf.meta["record_lengths_s"]) == 2
+    b, a = signal.bilinear([36.0], [1, 4.8, 36.0], fs=1 / dt)
+    _, Htrue = signal.freqz(b, a, worN=frf.freq_rad_s * dt)
+    good = frf.coherence[:, 0, 0] > 0.9
+    assert good.sum() > 80
+    err = np.abs(frf.response[good, 0, 0] / Htrue[good] - 1)
+    assert np.max(err) < 0.05
+    # random error is a sensible 1-sigma: most points within 3 eps
+    assert np.mean(err < 3 * np.maximum(frf.random_error[good, 0, 0], 1e-3)) > 0.9
+
+
+def test_conditioning_separates_correlated_inputs():
+    """Two partly correlated inputs: conditioned FRFs recover both paths; SISO estimates do not."""
+    rng = np.random.default_rng(3)
+    dt = 0.02
+    n = 30000
+    a = rng.standard_normal(n)
+    b = 0.8 * a + 0.6 * rng.standard_normal(n)  # correlated with a
+    y = _lowpass_system(a, dt, 4.0, 0.5) - 2.0 * _lowpass_system(b, dt, 8.0, 0.3) + 0.05 * rng.standard_normal(n)
+    t = np.arange(n) * dt
+    frf = compute_frfs(_df(t, a=a, b=b, y=y), ["a", "b"], ["y"], w_max_rad_s=20.0)
+    w = frf.freq_rad_s
+    ba = signal.bilinear([16.0], [1, 4.0, 16.0], fs=1 / dt)
+    bb = signal.bilinear([64.0], [1, 4.8, 64.0], fs=1 / dt)
+    Ha = signal.freqz(*ba, worN=w * dt)[1]
+    Hb = -2 * signal.freqz(*bb, worN=w * dt)[1]
+    m = w < 4
+    assert np.max(np.abs(frf.response[m, 0, 0] / Ha[m] - 1)) < 0.05
+    assert np.max(np.abs(frf.response[m, 0, 1] / Hb[m] - 1)) < 0.05
+    assert np.all(frf.multiple_coherence[m, 0] > 0.95)
+    # everywhere: errors consistent with the reported random error (1 sigma)
+    for k, H in ((0, Ha), (1, Hb)):
+        err = np.abs(frf.response[:, 0, k] / H - 1)
+        assert np.mean(err < 3 * frf.random_error[:, 0, k]) > 0.9
+    siso = compute_frfs(_df(t, a=a, b=b, y=y), ["a"], ["y"], w_max_rad_s=20.0)
+    assert np.max(np.abs(siso.response[m, 0, 0] / Ha[m] - 1)) > 0.5
+
+
+def test_effective_averages_overlap():
+    # non-overlapped windows are independent; 80 % overlap gives fewer independent averages than windows
+    assert _effective_averages(10, 100, 100) == pytest.approx(10.0)
+    n_eff = _effective_averages(46, 100, 20)
+    assert 8.0 < n_eff < 46.0
+
+
+def test_diagnostics():
+    rng = np.random.default_rng(4)
+    dt = 0.01
+    t = np.arange(6000) * dt
+    u = rng.standard_normal(6000)
+    y = np.convolve(u, np.ones(5) / 5, mode="same")
+    with pytest.raises(IdentificationError, match="never excited"):
+        compute_frfs(_df(t, u=np.zeros(6000), y=y), ["u"], ["y"], w_max_rad_s=20.0)
+    with pytest.raises(IdentificationError, match="too short"):
+        compute_frfs(_df(t, u=u, y=y), ["u"], ["y"], w_min_rad_s=0.05, w_max_rad_s=20.0)
+    with pytest.raises(IdentificationError, match="averages"):
+        compute_frfs(_df(t, u=u, y=y), ["u"], ["y"], w_max_rad_s=20.0, windows_s=[30.0])
+    with pytest.warns(DataQualityWarning, match="coherence below"):
+        compute_frfs(_df(t, u=u, y=rng.standard_normal(6000)), ["u"], ["y"], w_max_rad_s=20.0)
+    with pytest.raises(IdentificationError, match="lacks channel"):
+        compute_frfs(_df(t, u=u), ["u"], ["y"], w_max_rad_s=20.0)
+
+
+def test_save_load_and_frd(tmp_path):
+    rng = np.random.default_rng(5)
+    dt = 0.01
+    t = np.arange(6000) * dt
+    u = rng.standard_normal(6000)
+    y = _lowpass_system(u, dt)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        frf = compute_frfs(_df(t, u=u, y=y), ["u"], ["y"], w_max_rad_s=20.0)
+    for name in ("f.json", "f.npz"):
+        frf.save(tmp_path / name)
+        back = load_frf(tmp_path / name)
+        assert isinstance(back, FRF)
+        np.testing.assert_allclose(back.response, frf.response)
+        np.testing.assert_allclose(back.coherence, frf.coherence)
+        assert back.inputs == ["u"] and back.outputs == ["y"]
+    frd = frf.to_frd("y", "u")
+    np.testing.assert_allclose(np.asarray(frd.omega), frf.freq_rad_s)
+    resp = frd(1j * frf.freq_rad_s[10])
+    assert complex(np.squeeze(resp)) == pytest.approx(frf.response[10, 0, 0])
+    p = frf.pair("y", "u")
+    assert p["magnitude_db"][10] == pytest.approx(20 * np.log10(abs(frf.response[10, 0, 0])))
