@@ -1,0 +1,370 @@
+"""The compiled flight loop: fixed-step RK4, sensors, controller, excitation, logging, failure detection.
+
+One flight is :func:`flight_kernel`; a batch is :func:`batch_kernel` (numba ``prange`` over flights, so
+every core works). Both are compiled once with explicit signatures in which ``rhs`` and ``step_fn`` are
+numba first-class function types, and cached on disk (``cache=True``): a new controller or plant
+right-hand side does not recompile the loop. Everything the loop needs arrives as float64/int64
+arrays prepared by :mod:`heliid.sim.engine`; nothing here allocates per step.
+
+Per integration step k (t = k dt) the order is:
+ 1. true measurement vector (positions, NED velocity, attitude, rates, specific force from the
+    right-hand side, height, wind) into a ring buffer (sensor latency = reading an older row);
+ 2. each sensor group whose tick is due samples the ring ``lat`` steps back, adds its pre-drawn
+    noise (bias included), updates the controller's measurement vector and logs its row;
+ 3. on controller ticks: reference at t, ``step_fn``, + excitation at t, actuator limits, log;
+ 4. truth logged on its ticks; 5. one RK4 step with u held (ZOH) and the wind interpolated at
+    t, t + dt/2, t + dt; 6. failure checks on the new state (NaN, divergence, attitude, ground impact).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+from numba import njit, prange, types
+
+from heliid.sim.controller import STEP_FUNCTION_TYPE
+
+N_STATE = 23
+N_MEAS = 16
+N_RING = N_MEAS + 3  # measured channels + wind (anemometer)
+N_TRUTH_EXTRA = 10  # height, vel_n, vel_e, vel_d, ax, ay, az, wind_n, wind_e, wind_d
+TRUTH_COLS = 1 + N_STATE + N_TRUTH_EXTRA
+
+# integer configuration (icfg) indices
+I_NSTEPS, I_CTRL, I_IMU, I_ATT, I_GPS, I_ANEM, I_TRUTH = 0, 1, 2, 3, 4, 5, 6
+I_LAT_IMU, I_LAT_ATT, I_LAT_GPS, I_LAT_ANEM, I_NCTRL_LOG, I_RING = 7, 8, 9, 10, 11, 12
+N_ICFG = 13
+# float configuration (fcfg) indices
+F_DT, F_G, F_SKID, F_EXC_DT, F_REF_DT, F_WIND_DT = 0, 1, 2, 3, 4, 5
+F_UMIN, F_UMAX = 6, 10
+F_MAX_TILT, F_CRASH_SPEED, F_MAX_SPEED, F_MAX_RATE, F_MAX_DIST = 14, 15, 16, 17, 18
+N_FCFG = 19
+# counts indices (rows written per table)
+C_IMU, C_ATT, C_GPS, C_ACT, C_ANEM, C_TRUTH, C_CTRL = 0, 1, 2, 3, 4, 5, 6
+# failure codes (status[0]); status[1] = time (s), status[2] = offending value
+FAIL_NONE, FAIL_NAN, FAIL_SPEED, FAIL_RATE, FAIL_DIST, FAIL_ATTITUDE, FAIL_GROUND = 0, 1, 2, 3, 4, 5, 6
+
+_a1 = types.float64[::1]
+_a2 = types.float64[:, ::1]
+_a3 = types.float64[:, :, ::1]
+_i1 = types.int64[::1]
+_i2 = types.int64[:, ::1]
+RHS_SIGNATURE = types.void(_a1, _a1, _a1, _a1, _a1)
+RHS_FUNCTION_TYPE = types.FunctionType(RHS_SIGNATURE)
+
+
+@njit(cache=True)
+def _wrap_pi(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def _interp_row(grid, dt_grid, t, out, zero_beyond):
+    """Linear interpolation of a uniformly sampled table (row i at time i dt_grid) at time t."""
+    n = grid.shape[0]
+    m = grid.shape[1]
+    s = t / dt_grid
+    if s >= n - 1:
+        for j in range(m):
+            out[j] = 0.0 if zero_beyond and s > n - 1 else grid[n - 1, j]
+        return
+    if s <= 0.0:
+        for j in range(m):
+            out[j] = grid[0, j]
+        return
+    i = int(s)
+    f = s - i
+    for j in range(m):
+        out[j] = grid[i, j] + f * (grid[i + 1, j] - grid[i, j])
+
+
+@njit(cache=True)
+def _truth_measurement(x, xd, wind, g, row):
+    """True values of the measured channels: pos, vel NED, attitude, rates, specific force, height, wind."""
+    u, v, w = x[3], x[4], x[5]
+    phi, th, psi = x[6], x[7], x[8]
+    p, q, r = x[9], x[10], x[11]
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(th), math.sin(th)
+    cp, sp = math.cos(psi), math.sin(psi)
+    row[0] = x[0]
+    row[1] = x[1]
+    row[2] = x[2]
+    # eq. 1-2: NED velocity = R_nb [u v w], R_nb = Rz(psi) Ry(theta) Rx(phi)
+    row[3] = ct * cp * u + (sf * st * cp - cf * sp) * v + (cf * st * cp + sf * sp) * w
+    row[4] = ct * sp * u + (sf * st * sp + cf * cp) * v + (cf * st * sp - sf * cp) * w
+    row[5] = -st * u + sf * ct * v + cf * ct * w
+    row[6] = phi
+    row[7] = th
+    row[8] = _wrap_pi(psi)
+    row[9] = p
+    row[10] = q
+    row[11] = r
+    # specific force (what an accelerometer measures) = dV/dt + omega x V - gravity_body (eq. 5)
+    row[12] = xd[3] + (q * w - r * v) + g * st
+    row[13] = xd[4] + (r * u - p * w) - g * sf * ct
+    row[14] = xd[5] + (p * v - q * u) - g * cf * ct
+    row[15] = -x[2]
+    row[16] = wind[0]
+    row[17] = wind[1]
+    row[18] = wind[2]
+
+
+@njit(cache=True)
+def _check_failure(x, t, fcfg, status):
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            status[0] = FAIL_NAN
+            status[1] = t
+            status[2] = float(i)
+            return True
+    speed = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
+    if speed > fcfg[F_MAX_SPEED]:
+        status[0] = FAIL_SPEED
+        status[1] = t
+        status[2] = speed
+        return True
+    rate = max(abs(x[9]), abs(x[10]), abs(x[11]))
+    if rate > fcfg[F_MAX_RATE]:
+        status[0] = FAIL_RATE
+        status[1] = t
+        status[2] = rate
+        return True
+    dist = max(abs(x[0]), abs(x[1]), abs(x[2]))
+    if dist > fcfg[F_MAX_DIST]:
+        status[0] = FAIL_DIST
+        status[1] = t
+        status[2] = dist
+        return True
+    tilt = max(abs(_wrap_pi(x[6])), abs(x[7]))
+    if tilt > fcfg[F_MAX_TILT]:
+        status[0] = FAIL_ATTITUDE
+        status[1] = t
+        status[2] = tilt
+        return True
+    height = -x[2]
+    if height <= fcfg[F_SKID] + 0.02:
+        phi, th = x[6], x[7]
+        vel_d = -math.sin(th) * x[3] + math.sin(phi) * math.cos(th) * x[4] + math.cos(phi) * math.cos(th) * x[5]
+        if vel_d > fcfg[F_CRASH_SPEED] or height < 0.0:
+            status[0] = FAIL_GROUND
+            status[1] = t
+            status[2] = vel_d
+            return True
+    return False
+
+
+def _flight_kernel_py(x0, pvec, rhs, step_fn, cstate, cparams, icfg, fcfg, exc, ref, wind,
+                      nz_imu, nz_att, nz_gps, nz_anem,
+                      log_imu, log_att, log_gps, log_act, log_anem, log_truth, log_ctrl, counts, status):
+    dt = fcfg[F_DT]
+    g = fcfg[F_G]
+    n_steps = icfg[I_NSTEPS]
+    L = icfg[I_RING]
+    n_clog = icfg[I_NCTRL_LOG]
+    nx = x0.shape[0]
+
+    x = x0.copy()
+    xt = np.empty(nx)
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    u = np.zeros(4)
+    uc = np.zeros(4)
+    ex = np.zeros(4)
+    w0 = np.zeros(3)
+    wh = np.zeros(3)
+    w1 = np.zeros(3)
+    meas = np.zeros(N_MEAS)
+    refk = np.zeros(10)
+    ring = np.zeros((L, N_RING))
+    for i in range(7):
+        counts[i] = 0
+    status[0] = FAIL_NONE
+    status[1] = math.nan
+    status[2] = math.nan
+
+    _interp_row(wind, fcfg[F_WIND_DT], 0.0, w0, False)
+    # until the first controller tick (k = 0) the actuators hold the plant's servo positions
+    for i in range(4):
+        u[i] = x[15 + i]
+    rhs(x, u, w0, pvec, k1)
+
+    # next step at which each group samples (ticks) and at which the ring must hold the truth it will read
+    n_imu, n_att, n_gps, n_anem, n_truth, n_ctrl = 0, 0, 0, 0, 0, 0
+    e_imu, e_att, e_gps, e_anem = icfg[I_IMU], icfg[I_ATT], icfg[I_GPS], icfg[I_ANEM]
+    l_imu, l_att, l_gps, l_anem = icfg[I_LAT_IMU], icfg[I_LAT_ATT], icfg[I_LAT_GPS], icfg[I_LAT_ANEM]
+    w_imu, w_att, w_gps, w_anem = -l_imu, -l_att, -l_gps, -l_anem
+    for k in range(n_steps):
+        t = k * dt
+        # --- truth into the ring only at steps some sensor (or the truth log) will read ---
+        need = k == 0 or k == n_truth
+        while w_imu < k:
+            w_imu += e_imu
+        while w_att < k:
+            w_att += e_att
+        while w_gps < k:
+            w_gps += e_gps
+        while w_anem < k:
+            w_anem += e_anem
+        need = need or k == w_imu or k == w_att or k == w_gps or k == w_anem
+        if need:
+            _truth_measurement(x, k1, w0, g, ring[k % L])
+
+        # --- sensors (sampled from the ring buffer `lat` steps back) ---
+        if k == n_imu:
+            n_imu += e_imu
+            i = counts[C_IMU]
+            if i < log_imu.shape[0]:
+                src = ring[max(k - l_imu, 0) % L]
+                log_imu[i, 0] = t
+                for j in range(6):
+                    val = src[9 + j] + nz_imu[i, j]
+                    meas[9 + j] = val
+                    log_imu[i, 1 + j] = val
+                counts[C_IMU] = i + 1
+        if k == n_att:
+            n_att += e_att
+            i = counts[C_ATT]
+            if i < log_att.shape[0]:
+                src = ring[max(k - l_att, 0) % L]
+                log_att[i, 0] = t
+                for j in range(3):
+                    val = src[6 + j] + nz_att[i, j]
+                    if j == 2:
+                        val = _wrap_pi(val)
+                    meas[6 + j] = val
+                    log_att[i, 1 + j] = val
+                counts[C_ATT] = i + 1
+        if k == n_gps:
+            n_gps += e_gps
+            i = counts[C_GPS]
+            if i < log_gps.shape[0]:
+                src = ring[max(k - l_gps, 0) % L]
+                log_gps[i, 0] = t
+                for j in range(6):
+                    val = src[j] + nz_gps[i, j]
+                    meas[j] = val
+                    log_gps[i, 1 + j] = val
+                meas[15] = -meas[2]
+                counts[C_GPS] = i + 1
+        if k == n_anem:
+            n_anem += e_anem
+            i = counts[C_ANEM]
+            if i < log_anem.shape[0]:
+                src = ring[max(k - l_anem, 0) % L]
+                log_anem[i, 0] = t
+                for j in range(3):
+                    log_anem[i, 1 + j] = src[16 + j] + nz_anem[i, j]
+                counts[C_ANEM] = i + 1
+
+        # --- controller (ZOH between ticks), excitation at the actuator, limits ---
+        if k == n_ctrl:
+            n_ctrl += icfg[I_CTRL]
+            _interp_row(ref, fcfg[F_REF_DT], t, refk, False)
+            step_fn(t, meas, refk, cstate, cparams, uc)
+            _interp_row(exc, fcfg[F_EXC_DT], t, ex, True)
+            for j in range(4):
+                val = uc[j] + ex[j]
+                lo = fcfg[F_UMIN + j]
+                hi = fcfg[F_UMAX + j]
+                if val < lo:
+                    val = lo
+                elif val > hi:
+                    val = hi
+                elif not math.isfinite(val):
+                    val = 0.5 * (lo + hi)
+                u[j] = val
+            if counts[C_ACT] < log_act.shape[0]:
+                i = counts[C_ACT]
+                log_act[i, 0] = t
+                for j in range(4):
+                    log_act[i, 1 + j] = u[j]
+                counts[C_ACT] = i + 1
+            if counts[C_CTRL] < log_ctrl.shape[0]:
+                i = counts[C_CTRL]
+                log_ctrl[i, 0] = t
+                for j in range(n_clog):
+                    log_ctrl[i, 1 + j] = cstate[j]
+                for j in range(10):
+                    log_ctrl[i, 1 + n_clog + j] = refk[j]
+                counts[C_CTRL] = i + 1
+            rhs(x, u, w0, pvec, k1)  # the servo derivatives depend on the new command
+
+        # --- truth ---
+        if k == n_truth:
+            n_truth += icfg[I_TRUTH]
+            i = counts[C_TRUTH]
+            if i < log_truth.shape[0]:
+                row = ring[k % L]  # written this step (need was true)
+                log_truth[i, 0] = t
+                for j in range(nx):
+                    log_truth[i, 1 + j] = x[j]
+                log_truth[i, 1 + 8] = row[8]  # psi wrapped to [-pi, pi)
+                log_truth[i, 1 + nx] = row[15]
+                for j in range(3):
+                    log_truth[i, 2 + nx + j] = row[3 + j]
+                    log_truth[i, 5 + nx + j] = row[12 + j]
+                    log_truth[i, 8 + nx + j] = row[16 + j]
+                counts[C_TRUTH] = i + 1
+
+        # --- RK4 step ---
+        _interp_row(wind, fcfg[F_WIND_DT], t + 0.5 * dt, wh, False)
+        _interp_row(wind, fcfg[F_WIND_DT], t + dt, w1, False)
+        for j in range(nx):
+            xt[j] = x[j] + 0.5 * dt * k1[j]
+        rhs(xt, u, wh, pvec, k2)
+        for j in range(nx):
+            xt[j] = x[j] + 0.5 * dt * k2[j]
+        rhs(xt, u, wh, pvec, k3)
+        for j in range(nx):
+            xt[j] = x[j] + dt * k3[j]
+        rhs(xt, u, w1, pvec, k4)
+        for j in range(nx):
+            x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        if _check_failure(x, t + dt, fcfg, status):
+            break
+        for j in range(3):
+            w0[j] = w1[j]
+        rhs(x, u, w0, pvec, k1)  # first stage of the next step (reused: u and wind unchanged)
+    return
+
+
+_FLIGHT_SIG = types.void(
+    _a1, _a1, RHS_FUNCTION_TYPE, STEP_FUNCTION_TYPE, _a1, _a1, _i1, _a1, _a2, _a2, _a2,
+    _a2, _a2, _a2, _a2,
+    _a2, _a2, _a2, _a2, _a2, _a2, _a2, _i1, _a1,
+)
+
+
+def _batch_kernel_py(X0, P, rhs, step_fn, CS, CP, ICFG, FCFG, EXC, REF, WIND,
+                     NZ_IMU, NZ_ATT, NZ_GPS, NZ_ANEM,
+                     L_IMU, L_ATT, L_GPS, L_ACT, L_ANEM, L_TRUTH, L_CTRL, COUNTS, STATUS):
+    for b in prange(X0.shape[0]):
+        _flight_compiled(X0[b], P[b], rhs, step_fn, CS[b], CP[b], ICFG[b], FCFG[b], EXC[b], REF[b], WIND[b],
+                         NZ_IMU[b], NZ_ATT[b], NZ_GPS[b], NZ_ANEM[b],
+                         L_IMU[b], L_ATT[b], L_GPS[b], L_ACT[b], L_ANEM[b], L_TRUTH[b], L_CTRL[b],
+                         COUNTS[b], STATUS[b])
+
+
+_BATCH_SIG = types.void(
+    _a2, _a2, RHS_FUNCTION_TYPE, STEP_FUNCTION_TYPE, _a2, _a2, _i2, _a2, _a3, _a3, _a3,
+    _a3, _a3, _a3, _a3,
+    _a3, _a3, _a3, _a3, _a3, _a3, _a3, _i2, _a2,
+)
+
+_flight_compiled = njit(_FLIGHT_SIG, cache=True)(_flight_kernel_py)
+
+
+@functools.cache
+def batch_kernel():
+    """The parallel batch loop, compiled (or loaded from cache) on first use."""
+    return njit(_BATCH_SIG, cache=True, parallel=True)(_batch_kernel_py)
+
+
+def flight_kernel():
+    """The single-flight loop (compiled with the module, cached on disk)."""
+    return _flight_compiled
