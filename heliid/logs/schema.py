@@ -130,15 +130,22 @@ def _check_profile(profile: Any, where: str) -> None:
     if not chans and not profile.get("passthrough"):
         raise HeliidError("profile maps no channels (give 'channels' or 'passthrough')", where)
     known = channels()
-    for name, spec in chans.items():
+    for name, specs in chans.items():
         if name not in known:
             raise HeliidError(f"channel {name!r} is not canonical (see logs_schema/channels.json)", where)
-        if not isinstance(spec, dict) or "stream" not in spec:
-            raise HeliidError(f"channel {name!r}: spec needs at least 'stream' and 'field' or 'fields'", where)
-        if ("field" in spec) == ("fields" in spec):
-            raise HeliidError(f"channel {name!r}: give exactly one of 'field' or 'fields'", where)
-        if "fields" in spec and "transform" not in spec:
-            raise HeliidError(f"channel {name!r}: 'fields' needs a 'transform'", where)
-        for key in ("scale", "offset"):
-            if key in spec and not isinstance(spec[key], (int, float)):
-                raise HeliidError(f"channel {name!r}: {key!r} must be a number", where)
+        for spec in specs if isinstance(specs, list) else [specs]:
+            _check_spec(name, spec, where)
+
+
+def _check_spec(name: str, spec: Any, where: str) -> None:
+    if not isinstance(spec, dict) or not isinstance(spec.get("stream"), str):
+        raise HeliidError(f"channel {name!r}: spec needs at least 'stream' and 'field' or 'fields'", where)
+    if ("field" in spec) == ("fields" in spec):
+        raise HeliidError(f"channel {name!r}: give exactly one of 'field' or 'fields'", where)
+    if "fields" in spec and ("transform" not in spec or not isinstance(spec["fields"], list)):
+        raise HeliidError(f"channel {name!r}: 'fields' must be a list and needs a 'transform'", where)
+    for key in ("scale", "offset"):
+        if key in spec and (not isinstance(spec[key], (int, float)) or isinstance(spec[key], bool)):
+            raise HeliidError(f"channel {name!r}: {key!r} must be a number", where)
+    if "kwargs" in spec and not isinstance(spec["kwargs"], dict):
+        raise HeliidError(f"channel {name!r}: 'kwargs' must be an object", where)

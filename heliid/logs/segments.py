@@ -1,0 +1,193 @@
+"""Segments of a flight: sweeps and flight modes, from markers in the log or detected in the data.
+
+Markers: the ``sweep_axis`` / ``sweep_freq`` and ``flight_mode`` channels (``status`` table) and the
+segments a reader found itself (ArduPilot SIDS, onboard events). Detection: :func:`detect_sweeps` finds
+sustained excitation with a rising instantaneous frequency on an actuator channel (a frequency sweep,
+chirp) in a uniform table.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+from scipy import signal, stats
+
+__all__ = ["SWEEP_AXES", "marker_segments", "detect_sweeps", "sweep_frequency_range"]
+
+#: sweep_axis marker value -> actuator channel
+SWEEP_AXES = {1: "delta_lat", 2: "delta_lon", 3: "delta_ped", 4: "delta_col"}
+
+
+def _runs(values: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) index runs of equal consecutive values."""
+    if not len(values):
+        return []
+    change = np.flatnonzero(values[1:] != values[:-1]) + 1
+    edges = np.concatenate(([0], change, [len(values)]))
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def marker_segments(tables: Mapping[str, pd.DataFrame]) -> list[dict[str, Any]]:
+    """Sweep and flight-mode segments from the marker channels, wherever a table carries them."""
+    out: list[dict[str, Any]] = []
+    for name, df in tables.items():
+        if name == "uniform" or "time" not in df.columns:
+            continue
+        t = df["time"].to_numpy(dtype=np.float64)
+        if "flight_mode" in df.columns and len(t):
+            mode = df["flight_mode"].to_numpy()
+            for a, b in _runs(mode):
+                if np.isfinite(float(mode[a])):
+                    out.append(
+                        {
+                            "kind": "flight_mode",
+                            "t_start": float(t[a]),
+                            "t_end": float(t[b - 1]),
+                            "mode": mode[a].item(),
+                            "source": f"{name}.flight_mode",
+                        }
+                    )
+        if "sweep_axis" in df.columns and len(t):
+            axis = np.nan_to_num(df["sweep_axis"].to_numpy(dtype=np.float64)).astype(np.int64)
+            freq = df["sweep_freq"].to_numpy(dtype=np.float64) if "sweep_freq" in df.columns else None
+            for a, b in _runs(axis):
+                if axis[a] <= 0:
+                    continue
+                seg = {
+                    "kind": "sweep",
+                    "t_start": float(t[a]),
+                    "t_end": float(t[b - 1]),
+                    "axis": SWEEP_AXES.get(int(axis[a]), f"axis{int(axis[a])}"),
+                    "source": f"{name}.sweep_axis",
+                }
+                if freq is not None:
+                    f = freq[a:b]
+                    f = f[np.isfinite(f) & (f > 0)]
+                    if len(f):
+                        seg["f_min_hz"], seg["f_max_hz"] = float(f.min()), float(f.max())
+                out.append(seg)
+    return out
+
+
+def _time_weighted_range(tc: np.ndarray, lo_pct: float = 5.0, hi_pct: float = 95.0) -> tuple[float, float]:
+    """Percentiles of the instantaneous frequency weighted by time (each half-period by its length), so a
+    slow start counts as long as it lasts, not by its few crossings."""
+    half = np.diff(tc)
+    f = 0.5 / half
+    order = np.argsort(f)
+    cum = np.cumsum(half[order]) / half.sum()
+    pick = lambda q: float(f[order][min(np.searchsorted(cum, q / 100.0), len(f) - 1)])
+    return pick(lo_pct), pick(hi_pct)
+
+
+def _crossings(x: np.ndarray, h: float) -> np.ndarray:
+    """Indices where x crosses zero with hysteresis h (Schmitt trigger): robust to noise."""
+    state = np.where(x > h, 1, np.where(x < -h, -1, 0))
+    idx = np.flatnonzero(state)
+    if len(idx) < 2:
+        return np.empty(0, dtype=np.int64)
+    s = state[idx]
+    flips = np.flatnonzero(s[1:] != s[:-1]) + 1
+    return idx[flips]
+
+
+def _moving_rms(x: np.ndarray, n: int) -> np.ndarray:
+    c = np.concatenate(([0.0], np.cumsum(x * x)))
+    n = max(1, min(n, len(x)))
+    half = n // 2
+    lo = np.clip(np.arange(len(x)) - half, 0, len(x))
+    hi = np.clip(np.arange(len(x)) - half + n, 0, len(x))
+    return np.sqrt((c[hi] - c[lo]) / np.maximum(hi - lo, 1))
+
+
+def _prepare(t: np.ndarray, x: np.ndarray, f_highpass_hz: float) -> tuple[np.ndarray, float] | None:
+    x = np.asarray(x, dtype=np.float64)
+    ok = np.isfinite(x)
+    if ok.sum() < 16 or len(t) < 16:
+        return None
+    if not ok.all():
+        x = np.interp(t, t[ok], x[ok])
+    fs = 1.0 / float(np.median(np.diff(t)))
+    sos = signal.butter(2, f_highpass_hz, "highpass", fs=fs, output="sos")
+    if len(x) <= 3 * 2 * (len(sos) + 1):
+        return None
+    return signal.sosfiltfilt(sos, x - np.median(x)), fs
+
+
+def sweep_frequency_range(t: np.ndarray, x: np.ndarray, f_highpass_hz: float = 0.05) -> tuple[float, float] | None:
+    """(f_min, f_max) in Hz of an excitation from its zero crossings (time-weighted 5th/95th percentiles)."""
+    prep = _prepare(np.asarray(t, dtype=np.float64), x, f_highpass_hz)
+    if prep is None:
+        return None
+    y, _ = prep
+    cr = _crossings(y, 0.3 * float(np.sqrt(np.mean(y * y))))
+    if len(cr) < 4:
+        return None
+    return _time_weighted_range(np.asarray(t)[cr])
+
+
+def detect_sweeps(
+    uniform: pd.DataFrame,
+    channel_names: list[str] | None = None,
+    min_duration_s: float = 5.0,
+    f_highpass_hz: float = 0.05,
+    min_rank_correlation: float = 0.6,
+    min_frequency_ratio: float = 2.0,
+) -> list[dict[str, Any]]:
+    """Frequency sweeps on actuator channels of a uniform table: sustained excitation whose
+    instantaneous frequency (half-periods between hysteresis zero crossings) rises over the segment.
+
+    Returns sweep segments ``{"kind": "sweep", "t_start", "t_end", "axis", "f_min_hz", "f_max_hz",
+    "source": "detected"}``.
+    """
+    names = channel_names or [c for c in SWEEP_AXES.values() if c in uniform.columns]
+    t = uniform["time"].to_numpy(dtype=np.float64)
+    out: list[dict[str, Any]] = []
+    for name in names:
+        prep = _prepare(t, uniform[name].to_numpy(), f_highpass_hz)
+        if prep is None:
+            continue
+        y, fs = prep
+        rms = _moving_rms(y, int(round(2.0 * fs)))
+        floor, top = float(np.percentile(rms, 10)), float(np.percentile(rms, 99))
+        if top <= 0:
+            continue
+        active = rms > max(4.0 * floor, 0.2 * top)
+        # close short dropouts (slow start of a sweep: an envelope dip around a zero crossing)
+        runs = [(a, b) for a, b in _runs(active) if active[a]]
+        merged: list[list[int]] = []
+        for a, b in runs:
+            if merged and (a - merged[-1][1]) / fs < 3.0:
+                merged[-1][1] = b
+            else:
+                merged.append([a, b])
+        for a, b in merged:
+            if (b - a) / fs < min_duration_s:
+                continue
+            seg = y[a:b]
+            h = 0.3 * float(np.sqrt(np.mean(seg * seg)))
+            cr = _crossings(seg, h)
+            if len(cr) < 8:
+                continue
+            tc = t[a:b][cr]
+            f = 0.5 / np.diff(tc)
+            tm = 0.5 * (tc[1:] + tc[:-1])
+            rho = stats.spearmanr(tm, f).statistic
+            f_lo, f_hi = _time_weighted_range(tc)
+            if not (np.isfinite(rho) and rho >= min_rank_correlation and f_hi >= min_frequency_ratio * f_lo):
+                continue
+            out.append(
+                {
+                    "kind": "sweep",
+                    "t_start": float(t[a]),
+                    "t_end": float(t[b - 1]),
+                    "axis": name,
+                    "f_min_hz": f_lo,
+                    "f_max_hz": f_hi,
+                    "source": "detected",
+                    "rank_correlation": float(rho),
+                }
+            )
+    return sorted(out, key=lambda s: s["t_start"])
