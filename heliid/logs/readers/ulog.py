@@ -457,6 +457,8 @@ def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
             continue
         t_us = _sample_time_us(cols)
         keep = _time_checks(f"{spath}: {name}", t_us, start_us, warnings)
+        if keep is not None and not keep.any():
+            continue  # nothing usable left (the warning says why)
         builders[name] = _stream_builder(cols, t_us, keep)
         ts = t_us if keep is None else t_us[keep]
         if ts.size > 1 and ts[-1] > ts[0]:
