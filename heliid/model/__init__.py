@@ -16,11 +16,11 @@ from heliid.model.states import (
     STATE_NAMES,
     WIND_NAMES,
 )
-from heliid.model.trim import TrimPoint, trim
+from heliid.model.trim import TrimPoint, rest_on_ground, trim
 
 __all__ = [
     "HelicopterParams", "PARAM_NAMES", "N_PARAMS", "param_units", "param_sources",
-    "trim", "TrimPoint", "linearize", "LinearModel",
+    "trim", "TrimPoint", "rest_on_ground", "linearize", "LinearModel",
     "rhs", "rhs_body_wind", "rhs_outputs", "outputs",
     "rotation_nb", "euler_rate_matrix", "rotation_nb_into", "euler_rates",
     "STATE_NAMES", "INPUT_NAMES", "OUTPUT_NAMES", "WIND_NAMES", "N_STATES", "N_INPUTS", "N_OUTPUTS",

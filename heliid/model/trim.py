@@ -17,12 +17,12 @@ import numpy as np
 
 from heliid.errors import TrimError
 from heliid.model import params as P
-from heliid.model.dynamics import rhs_outputs
+from heliid.model.dynamics import rhs, rhs_outputs
 from heliid.model.params import HelicopterParams
 from heliid.model.rotations import rotation_nb
 from heliid.model.states import INPUT_NAMES, N_OUTPUTS, N_STATES, OUTPUT_NAMES, STATE_NAMES
 
-__all__ = ["trim", "TrimPoint", "OGE_HEIGHT_M", "TRIM_TOL"]
+__all__ = ["trim", "TrimPoint", "rest_on_ground", "OGE_HEIGHT_M", "TRIM_TOL"]
 
 OGE_HEIGHT_M = 1000.0   # height used for height=None: ground-effect factor 1 - 1e-7 there
 TRIM_TOL = 1e-9         # acceptance threshold on the residual (m/s^2, rad/s^2, rad/s)
@@ -184,3 +184,38 @@ def _check_limits(params: HelicopterParams, x, u, z, cond) -> None:
             extra = " (beyond the thrust the rotor can give)" if ch == "col" and val > hi else ""
             raise TrimError(f"trim for {_describe(cond)} needs {what[ch]} servo {val:.4g} rad, outside its limits "
                             f"[{lo:g}, {hi:g}] rad{extra}")
+
+
+def rest_on_ground(params: HelicopterParams, psi: float = 0.0, pos_n: float = 0.0, pos_e: float = 0.0,
+                   delta_col: float = 0.0, balance_torque: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """State and controls of the helicopter standing level on its skids, rotor turning, cyclic and pedal 0.
+
+    The CG sits ``skid_height`` minus the static sink m g / (4 skid_k) above the surface. balance_torque:
+    set the gyro integrator (and tail servo) so that the tail rotor cancels the rotor torque, as a pilot
+    would before lift-off. With zero collective and no profile drag this is an exact equilibrium; with
+    profile drag the tail rotor's side force is held by the regularised friction, which creeps at a few
+    mm/s (docs/model.md: regularised friction has no true stiction).
+    """
+    sink = params.mass * params.g / (4.0 * params.skid_k)
+    x = np.zeros(N_STATES)
+    x[0], x[1], x[2] = pos_n, pos_e, -(params.skid_height - sink)
+    x[8] = psi
+    x[18] = delta_col
+    u = np.array([0.0, 0.0, 0.0, delta_col])
+    if balance_torque:
+        from scipy.optimize import brentq
+
+        pv, xdot = params.to_vector(), np.empty(N_STATES)
+
+        def yaw_acc(y):
+            x[14] = x[17] = y
+            rhs(x, u, np.zeros(3), pv, xdot)
+            return xdot[11]
+
+        lo, hi = params.servo_ped_min, params.servo_ped_max
+        if yaw_acc(lo) * yaw_acc(hi) < 0:
+            y = brentq(yaw_acc, lo, hi, xtol=1e-14, rtol=1e-14)
+        else:
+            y = 0.0
+        x[14] = x[17] = y
+    return x, u
