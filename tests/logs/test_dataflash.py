@@ -7,13 +7,14 @@ skip with the reason when the folder is absent. Synthetic logs are generated her
 from __future__ import annotations
 
 import math
+import struct
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from heliid.errors import DataLossWarning
+from heliid.errors import DataLossWarning, LogFormatError
 from heliid.logs.readers.dataflash import read_dataflash
 
 REAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real-logs" / "dataflash"
@@ -116,3 +117,227 @@ def test_truncated_real_file_keeps_everything_before_the_cut():
     assert total == total_ref
     cut = raw.bytes_read
     assert 0 < cut < path.stat().st_size and f"byte {cut}" in raw.warnings[0]
+
+
+# ---------------------------------------------------------------- a small DataFlash writer (known truth)
+def _fmt(type_id: int, name: str, fmt: str, cols: str) -> bytes:
+    length = 3 + struct.calcsize("<" + "".join(_STRUCT[c] for c in fmt))
+    return b"\xa3\x95\x80" + struct.pack("<BB4s16s64s", type_id, length, name.encode(), fmt.encode(), cols.encode())
+
+
+_STRUCT = {"b": "b", "B": "B", "h": "h", "H": "H", "i": "i", "I": "I", "q": "q", "Q": "Q", "f": "f", "d": "d",
+           "n": "4s", "N": "16s", "Z": "64s", "c": "h", "C": "H", "e": "i", "E": "I", "L": "i", "M": "b"}
+TYPES = {"UNIT": 10, "MULT": 11, "FMTU": 12, "PARM": 13, "MSG": 14, "MODE": 15, "IMU": 16, "ATT": 17, "SIDS": 18,
+         "SIDD": 19, "HELI": 20, "RATE": 21}
+SPEC = {
+    "UNIT": ("QbZ", "TimeUS,Id,Label"), "MULT": ("Qbd", "TimeUS,Id,Mult"),
+    "FMTU": ("QBNN", "TimeUS,FmtType,UnitIds,MultIds"),
+    "PARM": ("QNf", "TimeUS,Name,Value"), "MSG": ("QZ", "TimeUS,Message"), "MODE": ("QMBB", "TimeUS,Mode,ModeNum,Rsn"),
+    "IMU": ("QBffffff", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"), "ATT": ("QccC", "TimeUS,Roll,Pitch,Yaw"),
+    "SIDS": ("QBfffffff", "TimeUS,Ax,Mag,FSt,FSp,TFin,TC,TR,TFout"),
+    "SIDD": ("Qfffffffff", "TimeUS,Time,Targ,F,Gx,Gy,Gz,Ax,Ay,Az"), "HELI": ("Qffff", "TimeUS,DRRPM,ERRPM,Gov,Throt"),
+    "RATE": ("Qffff", "TimeUS,ROut,POut,YOut,AOut"),
+}
+
+
+def rec(name: str, *values) -> bytes:
+    fmt = SPEC[name][0]
+    vals = [v.encode() if isinstance(v, str) else v for v in values]
+    return b"\xa3\x95" + bytes([TYPES[name]]) + struct.pack("<" + "".join(_STRUCT[c] for c in fmt), *vals)
+
+
+def make_dataflash(n: int = 200, heli: bool = True, sweep: bool = True, firmware: str = "ArduCopter V4.5.7 (heli)"):
+    """A copter/heli log: IMU[0]/IMU[1] at 400 Hz, ATT, RATE, MODE change to SYSTEMID, a SIDS + SIDD sweep."""
+    out = bytearray(_fmt(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns"))
+    for name, tid in TYPES.items():
+        if name == "HELI" and not heli:
+            continue
+        out += _fmt(tid, name, *SPEC[name])
+    out += rec("UNIT", 0, ord("s"), "s") + rec("UNIT", 0, ord("d"), "deg") + rec("UNIT", 0, ord("#"), "instance")
+    out += rec("UNIT", 0, ord("k"), "rad/s") + rec("UNIT", 0, ord("-"), "")
+    out += rec("MULT", 0, ord("-"), 0.0) + rec("MULT", 0, ord("F"), 1e-6)
+    out += rec("FMTU", 0, TYPES["IMU"], "s#kkk---", "F-------") + rec("FMTU", 0, TYPES["ATT"], "sddd", "F---")
+    out += rec("MSG", 1000, firmware) + rec("PARM", 1100, "SID_AXIS", 10.0) + rec("PARM", 1200, "SID_T_REC", 8.0)
+    out += rec("PARM", 1300, "ATC_RAT_RLL_P", 0.1) + rec("MODE", 2000, 0, 0, 1)
+    t0 = 10_000
+    for i in range(n):
+        t = t0 + 2500 * i
+        out += rec("IMU", t, 0, 0.001 * i, -0.002 * i, 0.5, 0.1, 0.2, -9.81)
+        out += rec("IMU", t + 3, 1, 0.002 * i, 0.0, 0.0, 0.0, 0.0, -9.8)
+        if i % 4 == 0:
+            out += rec("ATT", t, int(round(100 * 10 * np.sin(0.01 * i))), -250, 35999)
+            out += rec("RATE", t, 0.1, -0.2, 0.3, 0.45)
+            if heli:
+                out += rec("HELI", t, 1500.0, 1480.0 + i, 1.0, 0.6)
+        if sweep and i == n // 4:
+            out += rec("MODE", t, 25, 25, 2) + rec("SIDS", t, 10, 0.2, 0.5, 20.0, 1.0, 4.0, 8.0, 0.5)
+        if sweep and i >= n // 4 and i % 2 == 0:
+            tau = (t - (t0 + 2500 * (n // 4))) * 1e-6
+            out += rec("SIDD", t, tau, 0.1 * np.sin(tau), 0.5 + tau, 0.0, 0.0, 0.0, 0.0, 0.0, -9.8)
+    return bytes(out)
+
+
+def record_spans(data: bytes) -> list[tuple[int, int]]:
+    """Independent plain-Python framing of a clean synthetic log: (offset, length) of every record."""
+    lengths = {0x80: 89}
+    spans, pos = [], 0
+    while pos + 3 <= len(data):
+        t = data[pos + 2]
+        ln = lengths[t]
+        if pos + ln > len(data):
+            break
+        if t == 0x80:
+            lengths[data[pos + 3]] = data[pos + 4]
+        spans.append((pos, ln))
+        pos += ln
+    return spans
+
+
+def test_synthetic_log_values_units_instances(tmp_path):
+    p = tmp_path / "heli.bin"
+    p.write_bytes(make_dataflash())
+    raw = _read(p)
+    ref = pymavlink_parse(p)
+    for key, fields in ref.items():
+        for col, values in fields.items():
+            _assert_same(raw.streams[key][col].to_numpy(), values, f"{key}.{col}")
+    imu0, imu1 = raw.streams["IMU[0]"], raw.streams["IMU[1]"]
+    assert len(imu0) == len(imu1) == 200
+    np.testing.assert_array_equal(imu0["time"], (10_000 + 2500 * np.arange(200)) * 1e-6)
+    np.testing.assert_array_equal(imu0["GyrX"], (0.001 * np.arange(200)).astype(np.float32))
+    att = raw.streams["ATT"]
+    assert att["Yaw"].iloc[0] == 359.99 and att["Pitch"].iloc[0] == -2.5  # C/c: x0.01 (divided by 100)
+    assert raw.meta["units"]["IMU"]["GyrX"] == "rad/s" and raw.meta["units"]["ATT"]["Roll"] == "deg"
+    assert raw.meta["units"]["IMU"]["TimeUS"] == "µs"  # unit s with multiplier 1e-6
+    assert raw.meta["instance_fields"] == {"IMU": "I"}
+    assert raw.meta["stream_types"]["IMU[1]"] == "IMU"
+    assert raw.params == {"SID_AXIS": 10.0, "SID_T_REC": 8.0, "ATC_RAT_RLL_P": pytest.approx(0.1)}
+    assert raw.meta["vehicle"] == "heli" and raw.meta["firmware"].startswith("ArduCopter")
+    assert raw.bytes_read == p.stat().st_size and raw.warnings == []
+
+
+def test_mode_and_sweep_segments(tmp_path):
+    p = tmp_path / "heli.bin"
+    p.write_bytes(make_dataflash())
+    raw = _read(p)
+    modes = [s for s in raw.segments if s["kind"] == "flight_mode"]
+    assert [s["mode"] for s in modes] == ["STABILIZE", "SYSTEMID"]
+    t_sids = (10_000 + 2500 * 50) * 1e-6
+    assert modes[1]["t_start"] == pytest.approx(t_sids) and modes[0]["t_end"] == modes[1]["t_start"]
+    (sweep,) = [s for s in raw.segments if s["kind"] == "sweep"]
+    assert sweep["t_start"] == pytest.approx(t_sids) and sweep["t_end"] == pytest.approx(t_sids + 8.0)
+    assert sweep["axis"] == "lat" and sweep["injection"] == "mixer_roll" and sweep["sid_axis"] == 10
+    assert (sweep["f_min_hz"], sweep["f_max_hz"]) == (pytest.approx(0.5), pytest.approx(20.0))
+    assert sweep["magnitude"] == pytest.approx(0.2) and sweep["t_fade_in_s"] == pytest.approx(1.0)
+    sidd = raw.streams["SIDD"]
+    assert sidd["time"].iloc[0] == pytest.approx(t_sids) and len(sidd) == 75
+
+
+def test_vehicle_detection_and_profile_choice(tmp_path):
+    from heliid.logs.mapping import apply_profile, choose_profile
+
+    cases = [(True, "ArduCopter V4.5.7 (heli)", "ardupilot_heli"), (False, "ArduCopter V4.5.7", "ardupilot_copter"),
+             (False, "ArduPlane V4.5.7", "ardupilot_plane")]
+    for heli, fw, expected in cases:
+        p = tmp_path / f"{expected}.bin"
+        p.write_bytes(make_dataflash(heli=heli, firmware=fw))
+        raw = _read(p)
+        prof = choose_profile(raw)
+        assert prof["name"] == expected
+        tables = apply_profile(raw, prof)
+        imu = tables["imu"]
+        np.testing.assert_array_equal(imu["p"], raw.streams["IMU[0]"]["GyrX"])
+        att = tables["attitude"]
+        assert att["psi"].iloc[0] == pytest.approx(np.deg2rad(359.99) - 2 * np.pi)
+        assert att["theta"].iloc[0] == pytest.approx(np.deg2rad(-2.5))
+        if expected == "ardupilot_heli":
+            assert tables["rotor"]["rotor_speed"].iloc[0] == pytest.approx(1480.0 * 2 * np.pi / 60)
+            assert tables["actuators"]["delta_col"].iloc[0] == pytest.approx(0.45)
+
+
+@pytest.mark.parametrize("where", [0.3, 0.6, 0.95])
+def test_cut_mid_record_keeps_every_complete_record(tmp_path, where):
+    data = make_dataflash()
+    spans = record_spans(data)
+    k = int(len(spans) * where)
+    off, ln = spans[k]
+    for cut in (off + 1, off + 2, off + ln // 2, off + ln - 1):  # inside the header and inside the payload
+        p = tmp_path / "cut.bin"
+        p.write_bytes(data[:cut])
+        with pytest.warns(DataLossWarning, match=rf"byte {off}: file (truncated|ends inside a record header)"):
+            raw = read_dataflash(p)
+        assert raw.bytes_read == off
+        full = _read_bytes(tmp_path, data)
+        kept = sum(len(df) for df in raw.streams.values())
+        expected = sum(1 for o, _ in spans[:k] if data[o + 2] not in (0x80, 10, 11, 12))
+        assert kept == expected
+        for name, df in raw.streams.items():
+            np.testing.assert_array_equal(df["time"], full.streams[name]["time"].to_numpy()[: len(df)])
+
+
+def _read_bytes(tmp_path, data):
+    p = tmp_path / "full.bin"
+    p.write_bytes(data)
+    return _read(p)
+
+
+def test_bad_bytes_skipped_counted_and_false_sync_rejected(tmp_path):
+    data = make_dataflash()
+    spans = record_spans(data)
+    off = spans[len(spans) // 2][0]
+    # garbage containing a fake IMU header whose 'record' is not followed by another header
+    garbage = bytes([7, 7, 0xA3, 0x95, TYPES["IMU"]]) + bytes(range(40)) + bytes([9] * 11)
+    bad = data[:off] + garbage + data[off:]
+    p = tmp_path / "bad.bin"
+    p.write_bytes(bad)
+    with pytest.warns(DataLossWarning, match=rf"{len(garbage)} bad byte\(s\) skipped in 1 run\(s\): byte {off} "):
+        raw = read_dataflash(p)
+    clean = _read_bytes(tmp_path, data)
+    for name, df in clean.streams.items():
+        np.testing.assert_array_equal(raw.streams[name]["time"], df["time"], err_msg=name)
+
+
+def test_impossible_and_backwards_timestamps(tmp_path):
+    data = bytearray(make_dataflash(n=40, sweep=False))
+    data += rec("IMU", 1 << 60, 0, 0, 0, 0, 0, 0, 0) + rec("IMU", 5, 0, 0, 0, 0, 0, 0, 0)
+    p = tmp_path / "t.bin"
+    p.write_bytes(bytes(data))
+    raw = _read(p)
+    assert any("impossible timestamps dropped" in w and "IMU" in w for w in raw.warnings)
+    assert any("IMU[0]: time goes backwards 1 time(s)" in w for w in raw.warnings)
+    assert len(raw.streams["IMU[0]"]) == 41
+
+
+@pytest.mark.parametrize("content,match", [(b"", "empty file"), (b"ULog\x01\x12\x35" + bytes(40), "does not start"),
+                                           (b"\xa3\x95\x80" + bytes(10), "no complete FMT")])
+def test_not_dataflash(tmp_path, content, match):
+    p = tmp_path / "x.bin"
+    p.write_bytes(content)
+    with pytest.raises(LogFormatError, match=match) as exc:
+        read_dataflash(p)
+    assert "\n" not in str(exc.value)
+
+
+def test_unsupported_format_char_skips_only_that_type(tmp_path):
+    data = make_dataflash(n=20, sweep=False)
+    bogus = b"\xa3\x95\x80" + struct.pack("<BB4s16s64s", 99, 7, b"BOGU", b"Qx", b"TimeUS,X")
+    p = tmp_path / "u.bin"
+    p.write_bytes(bogus[:0] + data + bogus + b"\xa3\x95\x63" + bytes(4))
+    raw = _read(p)
+    assert any("BOGU" in w and "unsupported format character" in w for w in raw.warnings)
+    assert len(raw.streams["IMU[0]"]) == 20
+
+
+def test_malicious_tiny_records_do_not_blow_up_memory(tmp_path):
+    import tracemalloc
+
+    fmt = b"\xa3\x95\x80" + struct.pack("<BB4s16s64s", 5, 3, b"TINY", b"", b"")
+    data = _fmt(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns") + fmt + b"\xa3\x95\x05" * 300_000
+    p = tmp_path / "tiny.bin"
+    p.write_bytes(data)
+    tracemalloc.start()
+    raw = _read(p)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert peak < 40 * len(data)  # a few arrays of one entry per record, nothing unbounded
+    assert "TINY" in raw.meta["untimed_types"]
