@@ -26,8 +26,15 @@ __all__ = ["run_campaign", "BACKENDS"]
 BACKENDS = ("serial", "process", "dask")
 
 
-def _run_chunk(fn: Callable[[dict], dict], cases: list[dict]) -> list[dict]:
-    return [fn(c) for c in cases]
+def _run_chunk(fn: Callable, cases: list[dict], batched: bool = False, single_thread: bool = False) -> list[dict]:
+    if single_thread:  # one flight at a time per worker process: the workers are the parallelism
+        try:
+            import numba
+
+            numba.set_num_threads(1)
+        except (ImportError, ValueError):  # pragma: no cover
+            pass
+    return list(fn(cases)) if batched else [fn(c) for c in cases]
 
 
 def _chunks(cases: list[dict], size: int) -> list[list[dict]]:
@@ -37,13 +44,14 @@ def _chunks(cases: list[dict], size: int) -> list[list[dict]]:
 def run_campaign(cases: list[dict[str, Any]], fn: Callable[[dict], dict], backend: str = "serial",
                  workers: int = 2, address: str | None = None, chunk_size: int | None = None,
                  progress: Callable[[float], None] | None = None, dask_processes: bool = True,
-                 connect_timeout_s: float = 10.0) -> pd.DataFrame:
+                 connect_timeout_s: float = 10.0, batched: bool = False) -> pd.DataFrame:
     """Run fn on every case; one row per case (case fields first, then fn's results), in case order.
 
     backend : "serial", "process" or "dask". address : a dask scheduler ("tcp://host:8786"); without one a
     LocalCluster with ``workers`` single-threaded workers is started and stopped here (worker processes,
     or threads of this process with ``dask_processes=False``).
-    progress(fraction_done) is called as chunks finish.
+    progress(fraction_done) is called as chunks finish. batched : fn takes a list of cases and returns
+    a list of results (e.g. one simulate_batch call per chunk).
     """
     if backend not in BACKENDS:
         raise HeliidError(f"unknown campaign back-end {backend!r}; choose from {', '.join(BACKENDS)}")
@@ -64,17 +72,17 @@ def run_campaign(cases: list[dict[str, Any]], fn: Callable[[dict], dict], backen
 
     if backend == "serial":
         for k, ch in enumerate(chunks):
-            results[k] = _run_chunk(fn, ch)
+            results[k] = _run_chunk(fn, ch, batched)
             tick(k)
     elif backend == "process":
         ctx = multiprocessing.get_context("spawn")  # no fork: numba / threads in the parent are not inherited
         with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
-            futs = {ex.submit(_run_chunk, fn, ch): k for k, ch in enumerate(chunks)}
+            futs = {ex.submit(_run_chunk, fn, ch, batched, True): k for k, ch in enumerate(chunks)}
             for f in cf.as_completed(futs):
                 results[futs[f]] = f.result()
                 tick(futs[f])
     else:
-        results = _run_dask(fn, chunks, workers, address, tick, dask_processes, connect_timeout_s)
+        results = _run_dask(fn, chunks, workers, address, tick, dask_processes, connect_timeout_s, batched)
     rows = []
     for ch, res in zip(chunks, results):
         for c, r in zip(ch, res or []):
@@ -82,7 +90,7 @@ def run_campaign(cases: list[dict[str, Any]], fn: Callable[[dict], dict], backen
     return pd.DataFrame(rows).sort_values("case", kind="stable").reset_index(drop=True)
 
 
-def _run_dask(fn, chunks, workers, address, tick, processes, timeout_s) -> list[list[dict]]:
+def _run_dask(fn, chunks, workers, address, tick, processes, timeout_s, batched) -> list[list[dict]]:
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError as exc:  # pragma: no cover - dask is a dependency
@@ -99,7 +107,8 @@ def _run_dask(fn, chunks, workers, address, tick, processes, timeout_s) -> list[
                                    dashboard_address=None, silence_logs=40)
             client = Client(cluster)
         with client:
-            futs = client.map(_run_chunk, [fn] * len(chunks), chunks, pure=False)
+            n = len(chunks)
+            futs = client.map(_run_chunk, [fn] * n, chunks, [batched] * n, [processes] * n, pure=False)
             index = {f.key: k for k, f in enumerate(futs)}
             out: list[list[dict] | None] = [None] * len(chunks)
             for f in as_completed(futs):

@@ -34,6 +34,10 @@ GUIDELINES: dict[str, Guideline] = {g.name: g for g in [
     Guideline("disturbance_rejection_bandwidth", 1.0, ">=", "rad/s", "DRB >= ~1 rad/s (ADS-33-class, full scale)"),
     Guideline("attitude_bandwidth", 2.0, ">=", "rad/s", "ADS-33E-PRF attitude bandwidth, Level 1 order (full scale)"),
     Guideline("phase_delay_s", 0.2, "<=", "s", "ADS-33E-PRF phase delay tau_p <= ~0.2 s (Level 1 order)"),
+    Guideline("flight_completed", 1.0, ">=", "", "no crash, divergence or NaN (simulator failure checks)"),
+    Guideline("touchdown_speed_m_s", 0.5, "<=", "m/s", "gentle skid landing (heliid default; the simulator "
+              "counts > 2 m/s as a crash)"),
+    Guideline("prescribed_bounds_held", 1.0, ">=", "", "eqs. 26-29: the outer loop's |e_i| < 1 throughout"),
     Guideline("hinf_wind_to_attitude_rates", math.nan, "<=", "", "not above the gamma the controller was designed for"),
 ]}
 

@@ -1,0 +1,200 @@
+"""Figures of a validation run (matplotlib, Agg backend, PNG), like the paper's Figs. 4-7 and more.
+
+Every function takes plain data (DataFrames, the analysis dicts) and a path, draws one figure and writes
+it; controllers are overlaid in a fixed colour order and the flight phases are shaded.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["attitude_figure", "rates_figure", "outer_loop_figure", "path_figure", "bode_figure",
+           "robustness_figure", "campaign_figure", "OUTER_LOOP_CHANNELS"]
+
+#: logged channels plotted as eq. 32's outputs (first match per row wins)
+OUTER_LOOP_CHANNELS = [("phi_out", ("phi_cmd", "phi_out")), ("theta_out", ("theta_cmd", "theta_out")),
+                       ("psi_out", ("psi_cmd", "psi_out")), ("delta_col", ("col_cmd", "delta_col_cmd", "delta_col",
+                                                                           "u_m_norm"))]
+_PHASE_COLOURS = {"takeoff": "#d9f0d3", "hover": "#f7f7f7", "turn": "#fde0ef", "landing": "#e0ecf4",
+                  "flight": "#ffffff"}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _shade(ax, phases: list[dict[str, Any]]) -> None:
+    for ph in phases:
+        c = _PHASE_COLOURS.get(ph.get("kind", ph["name"]), "#ffffff")
+        ax.axvspan(ph["t_start"], ph["t_end"], color=c, alpha=0.8, lw=0, zorder=0)
+
+
+def _label_phases(ax, phases) -> None:
+    ymax = ax.get_ylim()[1]
+    for ph in phases:
+        ax.text(0.5 * (ph["t_start"] + ph["t_end"]), ymax, ph["name"], ha="center", va="bottom", fontsize=7)
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    _plt().close(fig)
+    return path
+
+
+def _time_panels(flights: dict[str, dict[str, Any]], phases, rows, path, title, ylabel_unit="deg",
+                 scale=180 / math.pi, reference=None):
+    plt = _plt()
+    fig, axes = plt.subplots(len(rows), 1, figsize=(9, 2.1 * len(rows)), sharex=True, squeeze=False)
+    for ax, (label, cols) in zip(axes[:, 0], rows):
+        _shade(ax, phases)
+        for name, fl in flights.items():
+            for table in ("truth", "controller"):
+                df = fl.get(table)
+                col = next((c for c in cols if df is not None and c in df), None)
+                if col is not None:
+                    ax.plot(df["time"], df[col] * scale, lw=0.8, label=name)
+                    break
+        if reference is not None and label in reference:
+            ax.plot(reference["time"], reference[label] * scale, "k--", lw=0.7, label="reference")
+        ax.set_ylabel(f"{label} [{ylabel_unit}]")
+        ax.grid(alpha=0.3)
+    _label_phases(axes[0, 0], phases)
+    axes[0, 0].legend(loc="upper right", fontsize=7, ncol=4)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(title, y=1.0)
+    return _save(fig, path)
+
+
+def attitude_figure(flights, phases, path, reference=None) -> Path:
+    """Fig. 4: roll, pitch, yaw of each controller's flight (deg)."""
+    return _time_panels(flights, phases, [("phi", ("phi",)), ("theta", ("theta",)), ("psi", ("psi",))], path,
+                        "Attitude responses (cf. paper Fig. 4)", reference=reference)
+
+
+def rates_figure(flights, phases, path) -> Path:
+    """Fig. 5: body rates p, q, r (deg/s)."""
+    return _time_panels(flights, phases, [("p", ("p",)), ("q", ("q",)), ("r", ("r",))], path,
+                        "Angular rates (cf. paper Fig. 5)", ylabel_unit="deg/s")
+
+
+def outer_loop_figure(flights, phases, path) -> Path | None:
+    """Fig. 6: the outer loop's outputs of eq. 32 (phi_out, theta_out, psi_out, collective), where logged."""
+    if not any(fl.get("controller") is not None and any(c in fl["controller"] for _, cs in OUTER_LOOP_CHANNELS
+                                                            for c in cs) for fl in flights.values()):
+        return None
+    return _time_panels({k: {"controller": v.get("controller")} for k, v in flights.items()}, phases,
+                        OUTER_LOOP_CHANNELS, path, "Outer-loop outputs of eq. 32 (cf. paper Fig. 6)",
+                        ylabel_unit="deg or rad")
+
+
+def path_figure(flights, path, wind_from_deg: float | None = None, reference=None) -> Path:
+    """Fig. 7: flight path seen from above (east right, north up, cm) with the wind direction."""
+    plt = _plt()
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 4.5), gridspec_kw={"width_ratios": [1.2, 1]})
+    for name, fl in flights.items():
+        tr = fl["truth"]
+        ax.plot(100 * tr["pos_e"], 100 * tr["pos_n"], lw=0.7, label=name)
+        ax2.plot(tr["time"], -tr["pos_d"], lw=0.8, label=name)
+    if reference is not None:
+        ax2.plot(reference["time"], -reference["pos_d"], "k--", lw=0.7, label="reference")
+    if wind_from_deg is not None:
+        # the air moves *toward* wind_from + 180 deg
+        to = math.radians(wind_from_deg + 180.0)
+        xl, yl = ax.get_xlim(), ax.get_ylim()
+        span = max(xl[1] - xl[0], yl[1] - yl[0], 10.0)
+        cx, cy = xl[0] + 0.15 * span, yl[1] - 0.15 * span
+        ax.annotate("", xy=(cx + 0.12 * span * math.sin(to), cy + 0.12 * span * math.cos(to)), xytext=(cx, cy),
+                    arrowprops={"arrowstyle": "->", "color": "tab:blue", "lw": 2})
+        ax.text(cx, cy, f"wind from {wind_from_deg:.0f} deg", fontsize=7, color="tab:blue")
+    ax.set_xlabel("east [cm]")
+    ax.set_ylabel("north [cm]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("CG height [m]")
+    ax2.grid(alpha=0.3)
+    fig.suptitle("Flight path and wind (cf. paper Fig. 7)")
+    return _save(fig, path)
+
+
+def bode_figure(curves: dict[str, dict[str, Any]], path) -> Path:
+    """Loop gains broken at each actuator (magnitude, phase, margins) and attitude responses, per controller."""
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    for name, cv in curves.items():
+        w = np.asarray(cv["w"])
+        for i, ch in enumerate(cv["act_names"]):
+            L = np.asarray(cv["L_act"])[:, i]
+            (ln,) = axes[0].semilogx(w, 20 * np.log10(np.abs(L) + 1e-300), lw=0.8, label=f"{name} {ch}")
+            axes[1].semilogx(w, np.degrees(np.unwrap(np.angle(L))), lw=0.8, color=ln.get_color())
+        for ax_name, H in cv.get("attitude_response", {}).items():
+            axes[2].semilogx(w, 20 * np.log10(np.abs(H) + 1e-300), lw=0.8, label=f"{name} {ax_name}/{ax_name}_cmd")
+    axes[0].axhline(0, color="k", lw=0.6)
+    axes[1].axhline(-180, color="k", lw=0.6)
+    axes[1].axhline(-135, color="grey", lw=0.6, ls=":")
+    axes[0].set_ylabel("|L| at actuator [dB]")
+    axes[1].set_ylabel("phase [deg]")
+    axes[2].set_ylabel("attitude response [dB]")
+    axes[2].axhline(-3, color="grey", lw=0.6, ls=":")
+    axes[2].set_xlabel("frequency [rad/s]")
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=6, ncol=3)
+    axes[2].legend(fontsize=6, ncol=3)
+    axes[0].set_ylim(-80, 60)
+    fig.suptitle("Loops broken at the actuators (loop-at-a-time) and attitude responses")
+    return _save(fig, path)
+
+
+def robustness_figure(samples: dict[str, pd.DataFrame], path) -> Path:
+    """Distributions over the sampled models: worst loop GM, PM and the wind H-infinity norm."""
+    plt = _plt()
+    cols = [("min_gm_db", "worst loop-at-a-time GM [dB]"), ("min_pm_deg", "worst loop-at-a-time PM [deg]"),
+            ("hinf_wind", "H-inf wind -> attitude/rates")]
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
+    for ax, (c, lab) in zip(axes, cols):
+        for name, df in samples.items():
+            if c not in df:
+                continue
+            v = df[c].to_numpy(dtype=float)
+            v = v[np.isfinite(v)]
+            if v.size:
+                ax.hist(v, bins=40, alpha=0.5, label=f"{name} ({v.size})")
+        ax.set_xlabel(lab)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Robustness over models drawn from the identification covariance (stable samples; inf margins "
+                 "not drawn)")
+    return _save(fig, path)
+
+
+def campaign_figure(df: pd.DataFrame, path, metrics: list[str] | None = None) -> Path:
+    """Monte Carlo distributions: one box plot per metric, controllers side by side; failures counted."""
+    plt = _plt()
+    metrics = metrics or [c for c in ("pos_h_rms_cm", "pos_h_max_cm", "phi_err_rms_deg", "theta_err_rms_deg",
+                                      "psi_err_rms_deg", "saturation_s") if c in df]
+    ctrls = list(dict.fromkeys(df["controller"]))
+    fig, axes = plt.subplots(1, max(1, len(metrics)), figsize=(2.6 * max(1, len(metrics)), 3.4), squeeze=False)
+    for ax, m in zip(axes[0], metrics):
+        data = [df.loc[(df["controller"] == c) & ~df["failed"], m].dropna().to_numpy(dtype=float) for c in ctrls]
+        ax.boxplot(data, tick_labels=ctrls, showfliers=True)
+        ax.set_title(m, fontsize=8)
+        ax.tick_params(axis="x", labelrotation=30, labelsize=7)
+        ax.grid(alpha=0.3)
+    fails = ", ".join(f"{c}: {int(df.loc[df['controller'] == c, 'failed'].sum())}/{int((df['controller'] == c).sum())}"
+                      for c in ctrls)
+    fig.suptitle(f"Monte Carlo (hover phase); failed flights {fails}", fontsize=9)
+    return _save(fig, path)

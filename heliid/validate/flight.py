@@ -1,0 +1,140 @@
+"""Nonlinear closed-loop validation: fly controllers through a scenario on the simulated helicopter.
+
+Every controller flies the same scenario (manoeuvre, wind field, sensor-noise seed) on the same
+nonlinear model, in one :func:`heliid.sim.simulate_batch` call (flights run in parallel in compiled
+code). A failed flight (crash, divergence, NaN) is an outcome with its time and cause, not an exception.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pandas as pd
+
+from heliid.errors import ArtifactError
+from heliid.validate.guidelines import Check, check
+from heliid.validate.metrics import phase_metrics
+from heliid.validate.scenarios import Scenario, build_scenario
+
+__all__ = ["FlightOutcome", "fly_scenario", "load_flyable", "main_hover_phase", "reference_table"]
+
+
+@dataclass
+class FlightOutcome:
+    """One controller's flight: failure (None or {"time", "cause"}), per-phase metrics, checks, tables."""
+
+    controller: str
+    failure: dict[str, Any] | None
+    phases: list[dict[str, Any]]
+    checks: list[Check]
+    tables: dict[str, pd.DataFrame] = field(repr=False, default_factory=dict)
+    segments: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def failed(self) -> bool:
+        return self.failure is not None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"controller": self.controller, "failed": self.failed, "failure": self.failure,
+                "phases": self.phases, "checks": [c.to_dict() for c in self.checks], "segments": self.segments}
+
+
+def load_flyable(spec: Any, params=None, hover_height_m: float = 0.65):
+    """A simulator Controller from a Controller object, a CONTROLLER.json path, or "stabilizer".
+
+    "stabilizer" is heliid.sim's BaselineStabilizer designed on ``params`` at the hover height.
+    """
+    if hasattr(spec, "step_fn"):
+        return spec
+    if isinstance(spec, str) and spec == "stabilizer":
+        from heliid.model import HelicopterParams, trim
+        from heliid.sim import BaselineStabilizer
+
+        p = params or HelicopterParams.paper()
+        return BaselineStabilizer(p, trim(p, height=hover_height_m))
+    if isinstance(spec, (str, os.PathLike)):
+        path = Path(spec)
+        if not path.is_file():
+            raise ArtifactError("no such controller file", path)
+        try:
+            from heliid.control import load_controller
+        except ImportError:
+            raise ArtifactError("this heliid has no heliid.control.load_controller to fly a CONTROLLER.json",
+                                path) from None
+        return load_controller(path)
+    raise ArtifactError(f"cannot fly a {type(spec).__name__}: give a Controller, a CONTROLLER.json or 'stabilizer'")
+
+
+def main_hover_phase(phases: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The longest hover-kind phase (the paper's 20-minute hold), else the 'whole' row."""
+    hov = [p for p in phases if p.get("kind") in ("hover", "flight") and p.get("flown")]
+    if hov:
+        return max(hov, key=lambda p: p["t_end"] - p["t_start"])
+    return next((p for p in phases if p["phase"] == "whole"), None)
+
+
+def _decimate(df: pd.DataFrame, rate_hz: float) -> pd.DataFrame:
+    if len(df) < 3:
+        return df
+    dt = float(np.median(np.diff(df["time"].to_numpy()[:100])))
+    k = max(1, int(round(1.0 / (rate_hz * dt)))) if dt > 0 else 1
+    return df.iloc[::k].reset_index(drop=True)
+
+
+def _flight_checks(name: str, failure, phases, overrides) -> list[Check]:
+    out = [check("flight_completed", 0.0 if failure else 1.0, f"{name}" + (
+        f" failed at {failure['time']:.2f} s: {failure['cause']}" if failure else ""), overrides)]
+    for ph in phases:
+        if ph.get("touchdown_speed_m_s") is not None:
+            out.append(check("touchdown_speed_m_s", ph["touchdown_speed_m_s"], f"{name} {ph['phase']}", overrides))
+        if ph.get("bounds_held") is not None and ph["phase"] != "whole":
+            out.append(check("prescribed_bounds_held", 1.0 if ph["bounds_held"] else 0.0, f"{name} {ph['phase']}",
+                             overrides))
+    return out
+
+
+def fly_scenario(scenario: Scenario | str, controllers: dict[str, Any], params=None, seed: int = 0,
+                 duration_s: float | None = None, keep_rate_hz: float = 20.0,
+                 overrides: dict[str, float] | None = None, progress: Callable[[float], None] | None = None,
+                 sensors=None) -> dict[str, FlightOutcome]:
+    """Fly each controller through the scenario (same wind and noise seed); metrics per phase.
+
+    scenario : a Scenario or a registered name (then built with duration_s and seed). controllers :
+    name -> Controller, CONTROLLER.json path or "stabilizer". params : the nonlinear helicopter
+    (HelicopterParams; default the paper's). keep_rate_hz : tables kept for figures are decimated to it.
+    """
+    from heliid.model import HelicopterParams
+    from heliid.sim import actuator_limits, simulate_batch
+
+    sc = build_scenario(scenario, duration_s, seed) if isinstance(scenario, str) else scenario
+    params = HelicopterParams.paper() if params is None else params
+    flyable = {n: load_flyable(c, params) for n, c in controllers.items()}
+    cases = [{"params": params, "manoeuvre": sc.manoeuvre, "wind": sc.wind, "controller": c,
+              "duration_s": sc.duration_s, "seed": int(seed), **({"sensors": sensors or sc.sensors}
+                                                                  if (sensors or sc.sensors) else {})}
+             for c in flyable.values()]
+    results = simulate_batch(cases, progress=progress)
+    u_min, u_max = actuator_limits(params)
+    out = {}
+    ref = reference_table(sc)
+    for name, res in zip(flyable, results):
+        tabs = res.tables
+        phases = phase_metrics(tabs["truth"], tabs["actuators"], ref, tabs.get("controller"),
+                               list(sc.manoeuvre.segments), sc.duration_s, res.failure, u_min, u_max,
+                               params.skid_height)
+        keep = {k: _decimate(tabs[k], keep_rate_hz) for k in ("truth", "controller") if k in tabs}
+        out[name] = FlightOutcome(name, res.failure, phases, _flight_checks(name, res.failure, phases, overrides),
+                                  keep, list(sc.manoeuvre.segments))
+    return out
+
+
+def reference_table(sc: Scenario) -> pd.DataFrame:
+    """The scenario's reference trajectory as a DataFrame (time + REF_CHANNELS)."""
+    ref = pd.DataFrame(sc.manoeuvre.reference, columns=["pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d",
+                                                         "acc_n", "acc_e", "acc_d", "psi"])
+    ref.insert(0, "time", np.arange(len(ref)) * sc.manoeuvre.reference_dt)
+    return ref

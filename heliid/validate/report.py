@@ -1,0 +1,267 @@
+"""Reports of a validation results folder: one self-contained HTML file and a Markdown file.
+
+The HTML embeds every figure as a base64 PNG and its style inline, so it opens anywhere without a
+network. On top: the summary table (each guideline, controller vs baselines, worst value and pass/fail);
+then linear analysis, robustness, nonlinear flights and the Monte Carlo campaign. The report only shows
+what ``validation.json`` holds; it does not re-rank or drop anything.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from heliid._io import atomic_write_text
+from heliid.errors import ArtifactError
+
+__all__ = ["write_report", "summary_rows", "RESULTS_FILE"]
+
+RESULTS_FILE = "validation.json"
+
+_CSS = """
+body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}
+table{border-collapse:collapse;margin:0.6em 0;font-size:0.85em}
+td,th{border:1px solid #ccc;padding:3px 7px;text-align:right}
+th{background:#eee} td.l,th.l{text-align:left}
+.pass{background:#d7f5d7}.fail{background:#f8d0d0}.na{background:#eee;color:#777}
+img{max-width:100%;border:1px solid #ddd;margin:0.4em 0}
+h2{border-bottom:2px solid #ccc;padding-bottom:2px}
+"""
+
+
+def _load(results_dir: Path) -> dict[str, Any]:
+    p = results_dir / RESULTS_FILE
+    if not results_dir.is_dir():
+        raise ArtifactError("no such results folder", results_dir)
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ArtifactError(f"no {RESULTS_FILE} here: not a heliid validate results folder", results_dir) from None
+    except json.JSONDecodeError as exc:
+        raise ArtifactError(f"damaged results file ({exc})", p) from None
+
+
+def _fmt(v: Any, nd: int = 3) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, float)):
+        if isinstance(v, float) and math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        if isinstance(v, float) and math.isnan(v):
+            return "n/a"
+        return f"{v:.{nd}g}"
+    return str(v)
+
+
+def _agg(checks: list[dict[str, Any]]) -> tuple[Any, bool | None, str]:
+    """Worst value of a list of checks of one guideline and the overall verdict."""
+    vals = [c["value"] for c in checks if c.get("value") is not None]
+    sense = checks[0]["sense"]
+    worst = (min(vals) if sense == ">=" else max(vals)) if vals else None
+    verdicts = [c["passed"] for c in checks]
+    if any(v is False for v in verdicts):
+        verdict = False
+    elif verdicts and all(v is True for v in verdicts):
+        verdict = True
+    else:
+        verdict = None if all(v is None for v in verdicts) else True
+    fails = [c["where"] for c in checks if c["passed"] is False]
+    return worst, verdict, "; ".join(fails[:4]) + (" ..." if len(fails) > 4 else "")
+
+
+def summary_rows(res: dict[str, Any]) -> tuple[list[str], list[dict[str, Any]]]:
+    """Rows of the summary table: guideline, limit, then per controller (worst value, verdict, failures)."""
+    names = list(res.get("meta", {}).get("controllers") or list(res.get("linear", {})) or list(res.get("flights", {})))
+    groups: dict[tuple[str, str], dict[str, list[dict]]] = {}
+    order: list[tuple[str, str]] = []
+
+    def add(section: str, checks: list[dict], ctrl: str) -> None:
+        for c in checks:
+            key = (section, c["name"])
+            if key not in groups:
+                groups[key] = {}
+                order.append(key)
+            groups[key].setdefault(ctrl, []).append(c)
+
+    for ctrl in names:
+        add("linear", res.get("linear", {}).get(ctrl, {}).get("checks", []), ctrl)
+        add("robustness", res.get("robustness", {}).get(ctrl, {}).get("checks", []), ctrl)
+        add("flight", res.get("flights", {}).get(ctrl, {}).get("checks", []), ctrl)
+        add("monte carlo", res.get("campaign", {}).get("checks", {}).get(ctrl, []), ctrl)
+    rows = []
+    for key in order:
+        first = next(iter(groups[key].values()))[0]
+        row = {"section": key[0], "guideline": key[1], "limit": first.get("limit"), "sense": first["sense"],
+               "unit": first.get("unit", ""), "source": first.get("source", ""), "cells": {}}
+        for ctrl in names:
+            cs = groups[key].get(ctrl)
+            row["cells"][ctrl] = _agg(cs) if cs else (None, None, "")
+        rows.append(row)
+    return names, rows
+
+
+def _verdict_class(v: bool | None) -> str:
+    return "pass" if v is True else ("fail" if v is False else "na")
+
+
+def _verdict_word(v: bool | None) -> str:
+    return "PASS" if v is True else ("FAIL" if v is False else "n/a")
+
+
+def _table_html(header: list[str], rows: list[list[Any]], left: int = 1) -> str:
+    h = "".join(f"<th class='l'>{html.escape(x)}</th>" if i < left else f"<th>{html.escape(x)}</th>"
+                for i, x in enumerate(header))
+    body = []
+    for r in rows:
+        tds = []
+        for i, v in enumerate(r):
+            cls = "l" if i < left else ""
+            if isinstance(v, tuple):  # (text, css class)
+                tds.append(f"<td class='{cls} {v[1]}'>{html.escape(v[0])}</td>")
+            else:
+                tds.append(f"<td class='{cls}'>{html.escape(_fmt(v))}</td>")
+        body.append("<tr>" + "".join(tds) + "</tr>")
+    return f"<table><tr>{h}</tr>{''.join(body)}</table>"
+
+
+def _table_md(header: list[str], rows: list[list[Any]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        out.append("| " + " | ".join((v[0] if isinstance(v, tuple) else _fmt(v)).replace("|", "/") for v in r) + " |")
+    return "\n".join(out)
+
+
+def _sections(res: dict[str, Any]) -> list[tuple[str, list[tuple[str, list[str], list[list[Any]]]], list[str], str]]:
+    """(title, [(caption, header, rows)], figure keys, text) for each report section."""
+    figs = res.get("figures", {})
+    out = []
+    names, srows = summary_rows(res)
+    header = ["section", "guideline", "limit"] + [f"{n}" for n in names]
+    rows = []
+    for r in srows:
+        lim = "" if r["limit"] is None else f"{r['sense']} {_fmt(r['limit'])} {r['unit']}".strip()
+        cells = []
+        for n in names:
+            worst, verdict, fails = r["cells"][n]
+            text = f"{_verdict_word(verdict)} ({_fmt(worst)})" + (f" at {fails}" if fails else "")
+            cells.append((text, _verdict_class(verdict)))
+        rows.append([r["section"], r["guideline"], lim] + cells)
+    meta = res.get("meta", {})
+    text = (f"Scenario <b>{html.escape(str(meta.get('scenario')))}</b>, duration {_fmt(meta.get('duration_s'))} s, "
+            f"seed {_fmt(meta.get('seed'))}; model {html.escape(str(meta.get('model')))}; controller under test "
+            f"<b>{html.escape(str(meta.get('primary')))}</b>, baselines "
+            f"{html.escape(', '.join(meta.get('baselines', [])) or 'none')}. Each cell: verdict (worst value over "
+            "all channels / phases) and where it fails.")
+    out.append(("Summary", [("pass/fail per guideline, controller vs baselines", header, rows)], [], text))
+    # linear
+    tabs = []
+    for n, la in res.get("linear", {}).items():
+        lrows = [[r["break"], r["channel"], r["gm_db"], r["pm_deg"], r["w_pm"], r["disk_gm_db"], r["disk_pm_deg"]]
+                 for r in la.get("loops", [])]
+        tabs.append((f"{n}: loop-at-a-time margins", ["break", "channel", "GM [dB]", "PM [deg]", "w_c [rad/s]",
+                                                       "disk GM [dB]", "disk PM [deg]"], lrows))
+        drows = [[k, v["alpha"], v["disk_gm_db"], v["disk_pm_deg"], v["w_critical"], v["sensitivity_peak_db"]]
+                 for k, v in la.get("disk", {}).items()]
+        tabs.append((f"{n}: multiloop disk margins (all loops at once, balanced)",
+                     ["break", "alpha", "disk GM [dB]", "disk PM [deg]", "w [rad/s]", "max sigma(S) [dB]"], drows))
+        arows = [[a["axis"], a.get("bandwidth"), a.get("bandwidth_phase"), a.get("bandwidth_gain"),
+                  a.get("phase_delay_s"), a.get("drb"), a.get("drp_db")] for a in la.get("axes", [])]
+        tabs.append((f"{n}: attitude bandwidth, phase delay, disturbance rejection",
+                     ["axis", "BW [rad/s]", "BW phase", "BW gain", "tau_p [s]", "DRB [rad/s]", "DRP [dB]"], arows))
+        h = la.get("hinf", {})
+        poles = la.get("poles", [])
+        prow = [[f"{p['real']:.4g} {'+' if p['imag'] >= 0 else '-'} {abs(p['imag']):.4g}j", p["wn_rad_s"], p["zeta"]]
+                for p in poles]
+        tabs.append((f"{n}: closed-loop poles; H-inf wind -> {'/'.join(h.get('outputs', []))} = "
+                     f"{_fmt(h.get('value'))} at {_fmt(h.get('w_peak'))} rad/s (design gamma "
+                     f"{_fmt(h.get('design_gamma'))})", ["pole", "w_n [rad/s]", "zeta"], prow))
+    if tabs:
+        out.append(("Linear analysis", tabs, [k for k in figs if k.startswith("bode")], ""))
+    # robustness
+    tabs = []
+    for n, rb in res.get("robustness", {}).items():
+        rrows = [[k, s.get("min"), s.get("p5"), s.get("median"), s.get("p95"), s.get("max")]
+                 for k, s in rb.get("summary", {}).items()]
+        tabs.append((f"{n}: {rb['n']} models sampled from the covariance (seed {rb.get('seed')}); share stable "
+                     f"{_fmt(rb['share_stable'], 4)}; worst: {json.dumps(rb.get('worst', {}))}",
+                     ["quantity (stable samples)", "min", "p5", "median", "p95", "max"], rrows))
+    if tabs:
+        out.append(("Robustness from identification", tabs, [k for k in figs if k.startswith("robust")], ""))
+    # flights
+    tabs = []
+    cols = [("phase", "phase"), ("flown", "flown"), ("phi_err_rms_deg", "phi err rms [deg]"),
+            ("theta_err_rms_deg", "theta err rms [deg]"), ("psi_err_rms_deg", "psi err rms [deg]"),
+            ("phi_err_peak_deg", "phi peak"), ("theta_err_peak_deg", "theta peak"),
+            ("pos_h_rms_cm", "pos rms [cm]"), ("pos_h_max_cm", "pos max [cm]"), ("pos_v_rms_cm", "height rms [cm]"),
+            ("height_overshoot_cm", "height OS [cm]"), ("heading_overshoot_pct", "heading OS [%]"),
+            ("saturation_s", "sat. [s]"), ("bounds_held", "bounds held"), ("touchdown_speed_m_s", "touchdown [m/s]")]
+    for n, fl in res.get("flights", {}).items():
+        status = ("FAILED at t = {:.2f} s: {}".format(fl["failure"]["time"], fl["failure"]["cause"])
+                  if fl.get("failure") else "completed")
+        frows = [[ph.get(k) for k, _ in cols] for ph in fl.get("phases", [])]
+        tabs.append((f"{n}: {status}", [c for _, c in cols], frows))
+    if tabs:
+        fig_keys = [k for k in ("fig4_attitude", "fig5_rates", "fig6_outer_loop", "fig7_path") if k in figs]
+        out.append(("Nonlinear flights", tabs, fig_keys,
+                    "Same scenario, wind and seed for every controller. Attitude error is measured against the "
+                    "controller's logged command where it logs one, else against the phase median (fluctuation); "
+                    "see docs/validation.md."))
+    camp = res.get("campaign")
+    if camp:
+        crows = [[c, m, s.get("median"), s.get("p95"), s.get("max")] for c, d in camp.get("summary", {}).items()
+                 for m, s in d.items() if isinstance(s, dict)]
+        fails = "; ".join(f"{c}: {d.get('failed', 0)} of {d.get('n', 0)} failed"
+                          for c, d in camp.get("summary", {}).items())
+        out.append(("Monte Carlo campaign",
+                    [(f"{camp.get('n_flights')} flights ({camp.get('n_samples')} parameter samples x "
+                      f"{camp.get('n_seeds')} wind seeds per controller), back-end {camp.get('backend')}; {fails}",
+                      ["controller", "metric", "median", "p95", "max"], crows)],
+                    [k for k in figs if k.startswith("campaign")], ""))
+    return out
+
+
+def write_report(results_dir, out: str | Path | None = None) -> tuple[Path, Path]:
+    """Write report.html (self-contained) and report.md for a results folder; returns both paths.
+
+    out : the HTML path (default ``results_dir/report.html``); the Markdown goes beside it (.md).
+    """
+    results_dir = Path(results_dir)
+    res = _load(results_dir)
+    html_path = Path(out) if out else results_dir / "report.html"
+    md_path = html_path.with_suffix(".md")
+    figs = res.get("figures", {})
+    meta = res.get("meta", {})
+    title = f"heliid validation: {meta.get('primary', '')} on {meta.get('scenario', '')}"
+    h = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+         f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>"]
+    md = [f"# {title}", ""]
+    for sec_title, tabs, fig_keys, text in _sections(res):
+        h.append(f"<h2>{html.escape(sec_title)}</h2>")
+        md += [f"## {sec_title}", ""]
+        if text:
+            h.append(f"<p>{text}</p>")
+            md += [html.unescape(text.replace("<b>", "**").replace("</b>", "**")), ""]
+        for caption, header, rows in tabs:
+            h.append(f"<p><b>{html.escape(caption)}</b></p>" + _table_html(header, rows, left=2 if sec_title ==
+                                                                            "Summary" else 1))
+            md += [f"**{caption}**", "", _table_md(header, rows), ""]
+        for k in fig_keys:
+            p = results_dir / figs[k]
+            if not p.is_file():
+                h.append(f"<p class='na'>figure {html.escape(k)} missing ({html.escape(figs[k])})</p>")
+                continue
+            b64 = base64.b64encode(p.read_bytes()).decode("ascii")
+            h.append(f"<figure><img alt='{html.escape(k)}' src='data:image/png;base64,{b64}'>"
+                     f"<figcaption>{html.escape(k)}</figcaption></figure>")
+            rel = Path(figs[k]) if md_path.parent.resolve() == results_dir.resolve() else p.resolve()
+            md += [f"![{k}]({rel.as_posix()})", ""]
+    h.append("</body></html>")
+    atomic_write_text(html_path, "\n".join(h))
+    atomic_write_text(md_path, "\n".join(md) + "\n")
+    return html_path, md_path
