@@ -1,5 +1,133 @@
-"""`heliid identify` (placeholder until its stage lands)."""
+"""`heliid identify FLIGHT... --method freq --structure NAME --out MODEL.json`: CIFER-style identification.
 
-from heliid.cli._common import placeholder_command
+Thin shell over :func:`heliid.ident.freq.identify_freq`. ``--method time|gust|verify`` dispatch to
+``heliid.cli._identify_time`` (``run_time``, ``run_gust``, ``run_verify``, each taking these options as
+keyword arguments), imported only when asked for.
+"""
 
-identify = placeholder_command("identify")
+from __future__ import annotations
+
+import importlib
+import math
+from pathlib import Path
+
+import click
+
+from heliid.cli._common import console, print_table, progress_bar, user_errors
+from heliid.errors import HeliidError
+
+
+def _split(text: str | None) -> list[str] | None:
+    if not text:
+        return None
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float) and not math.isfinite(v):
+        return "inf"
+    return f"{v:.1f}"
+
+
+@click.command(name="identify")
+@click.argument("flights", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--method", type=click.Choice(["freq", "time", "gust", "verify"]), default="freq", show_default=True,
+              help="freq: CIFER-style frequency domain; time/gust/verify: time-domain stage.")
+@click.option("--structure", default="paper9", show_default=True, help="Model structure: paper9 or hover.")
+@click.option("--out", "out", type=click.Path(dir_okay=False), default="MODEL.json", show_default=True,
+              help="MODEL.json to write.")
+@click.option("--segments", default=None, help="Sweeps to use: indices, FLIGHT:INDEX or axis names, comma-separated.")
+@click.option("--pairs", default=None, help="Pairs to fit, e.g. p/delta_lat,q/delta_lon (default: coherent pairs).")
+@click.option("--free", default=None, help="Parameters to identify, comma-separated (default: the structure's).")
+@click.option("--params", "params_file", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Helicopter parameter file (TOML) for start values (default: the paper's helicopter).")
+@click.option("--w-max", type=float, default=40.0, show_default=True, help="Highest frequency of interest, rad/s.")
+@click.option("--w-min", type=float, default=None, help="Lowest frequency, rad/s (default: from the window rules).")
+@click.option("--no-reduce", is_flag=True, help="Skip the automatic structure reduction.")
+@click.option("--plots", type=click.Path(file_okay=False), default=None,
+              help="Folder for figures (Bode with coherence and fit per pair, parameter table).")
+@click.option("--format", "fig_format", type=click.Choice(["png", "svg"]), default="png", show_default=True)
+@click.option("--model", "model_path", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="MODEL.json to verify (--method verify).")
+@user_errors
+def identify(flights, method, structure, out, segments, pairs, free, params_file, w_max, w_min, no_reduce, plots,
+             fig_format, model_path):
+    """Identify a linear model from sweep flights and write MODEL.json."""
+    if method != "freq":
+        kwargs = dict(flights=flights, structure=structure, out=out, segments=segments, pairs=pairs, free=free,
+                      params_file=params_file, w_max=w_max, w_min=w_min, no_reduce=no_reduce, plots=plots,
+                      fig_format=fig_format, model_path=model_path)
+        try:
+            mod = importlib.import_module("heliid.cli._identify_time")
+            fn = getattr(mod, f"run_{method}")
+        except (ImportError, AttributeError):
+            raise HeliidError(f"--method {method} is not available in this version "
+                              "(heliid.cli._identify_time is missing)") from None
+        return fn(**kwargs)
+
+    from heliid.ident.freq import identify_freq
+    from heliid.logs.flight import read_flight
+
+    params = None
+    if params_file:
+        from heliid.model import HelicopterParams
+
+        params = HelicopterParams.from_file(params_file)
+    fl = [read_flight(f) for f in flights]
+    for f, path in zip(fl, flights):
+        f.meta.setdefault("source", str(Path(path).resolve()))
+    with progress_bar("identifying", total=1.0) as advance:
+        done = [0.0]
+
+        def prog(frac: float) -> None:
+            advance(max(0.0, frac - done[0]))
+            done[0] = max(done[0], frac)
+
+        res = identify_freq(fl, structure, segments=_split(segments), pairs=_split(pairs), free=_split(free),
+                            progress=prog, w_max_rad_s=w_max, w_min_rad_s=w_min, reduce=not no_reduce,
+                            params=params)
+    for d in res.records:
+        d["flight"] = str(d["flight"])
+    res.model.save(out)
+    rows = []
+    for r in res.model.parameters:
+        rows.append([r["name"], f"{r['value']:.6g}", r.get("unit", ""),
+                     _fmt(r.get("cr_percent")) if r["free"] else "fixed",
+                     _fmt(r.get("insensitivity_percent")) if r["free"] else "-"])
+    print_table(f"{res.model.structure}: identified parameters", ["parameter", "value", "unit", "CR %", "I %"], rows)
+    print_table("cost per pair (CIFER J; <= 100 good, <= 50 excellent)", ["pair", "J", "fit range (rad/s)"],
+                [[p.name, f"{res.fit.cost[p.name]:.1f}", f"{p.w_min:.2f} - {p.w_max:.2f}"] for p in res.fit.pairs]
+                + [["J_ave", f"{res.fit.J_ave:.1f}", ""]])
+    if res.physical:
+        print_table("physical parameters", ["name", "value", "1-sigma", "unit"],
+                    [[k, f"{v['value']:.5g}", f"{v['sigma']:.3g}", v["unit"]] for k, v in res.physical.items()])
+    dropped = [e for e in res.log if e.get("dropped")]
+    for e in dropped:
+        console.print(f"reduction step {e['step']}: dropped {e['dropped']} ({e['reason']}), J_ave {e['J_ave']:.1f}")
+    if plots:
+        _figures(res, Path(plots), fig_format)
+        console.print(f"figures in {plots}")
+    console.print(f"wrote {out}")
+
+
+def _figures(res, folder: Path, fmt: str) -> None:
+    from heliid._io import atomic_write_bytes
+    from heliid.ident.plots import plot_frf_pair, plot_parameter_table
+
+    folder.mkdir(parents=True, exist_ok=True)
+    import io
+
+    def save(fig, name):
+        buf = io.BytesIO()
+        fig.savefig(buf, format=fmt, dpi=110)
+        atomic_write_bytes(folder / f"{name}.{fmt}", buf.getvalue())
+
+    T = res.fit.response()
+    for p in res.fit.pairs:
+        j, i = res.frf.index(p.output, p.input)
+        save(plot_frf_pair(res.frf, p.output, p.input, fit=T[:, j, i], cost=res.fit.cost[p.name]),
+             f"bode_{p.output}_{p.input}")
+    save(plot_parameter_table(res.model.parameters, f"{res.model.structure}: J_ave = {res.fit.J_ave:.1f}"),
+         "parameters")

@@ -9,6 +9,7 @@ pipeline from flights to MODEL.json). The model artifact (MODEL.json) lives in
 """
 
 from heliid.ident.fit import StateSpaceFit, TFFit, cifer_cost, fit_statespace, fit_transfer_function, select_pairs
+from heliid.ident.freq import FreqIdentResult, find_sweeps, identify_freq
 from heliid.ident.frf import FRF, compute_frfs, load_frf, window_lengths
 from heliid.ident.model_file import IdentifiedModel, load_model
 from heliid.ident.stats import FitStats, fit_statistics, reduce_structure
@@ -21,4 +22,5 @@ __all__ = [
     "StateSpaceFit", "TFFit", "fit_statespace", "fit_transfer_function", "select_pairs", "cifer_cost",
     "FitStats", "fit_statistics", "reduce_structure",
     "Param", "Structure", "get_structure",
+    "FreqIdentResult", "identify_freq", "find_sweeps",
 ]

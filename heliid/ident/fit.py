@@ -288,14 +288,18 @@ def fit_transfer_function(frf: FRF, output: str, input: str, num_order: int, den
     coh = frf.coherence[pr.mask, j, k]
     nb, na = num_order + 1, den_order
     s = 1j * w
-    if x0 is None:  # Levy: Td * den - num = 0, linear in the coefficients; delay start 0
-        A = np.hstack([-np.vander(s, nb), (Td[:, None] * np.vander(s, na + 1)[:, 1:])])
-        b = -Td * s**na
+    starts = []
+    if x0 is None:  # Levy: Td e^{s tau0} den - num = 0 is linear in the coefficients; a few delay starts
         wt = np.sqrt(coherence_weight(coh)) / np.maximum(np.abs(Td), 1e-12)
-        Ar, br = A * wt[:, None], b * wt
-        sol = np.linalg.lstsq(np.vstack([Ar.real, Ar.imag]), np.concatenate([br.real, br.imag]), rcond=None)[0]
-        x0 = np.concatenate([sol, [0.0]])
-    x0 = np.asarray(x0, dtype=float)
+        for tau0 in ((0.0, 0.01, 0.02, 0.04, 0.08) if delay and fixed_delay is None else (fixed_delay or 0.0,)):
+            Tu = Td * np.exp(s * tau0)
+            A = np.hstack([-np.vander(s, nb), (Tu[:, None] * np.vander(s, na + 1)[:, 1:])])
+            b = -Tu * s**na
+            Ar, br = A * wt[:, None], b * wt
+            sol = np.linalg.lstsq(np.vstack([Ar.real, Ar.imag]), np.concatenate([br.real, br.imag]), rcond=None)[0]
+            starts.append(np.concatenate([sol, [tau0]]))
+    else:
+        starts.append(np.asarray(x0, dtype=float))
     use_delay = delay and fixed_delay is None
 
     def unpack(x):
@@ -309,14 +313,18 @@ def fit_transfer_function(frf: FRF, output: str, input: str, num_order: int, den
         Tm = np.polyval(num, s) / np.polyval(den, s) * np.exp(-s * tau)
         return _pair_residual(Td, Tm, coh)
 
-    if not use_delay:
-        x0 = x0[: nb + na]
-    lo = np.full(len(x0), -np.inf)
-    hi = np.full(len(x0), np.inf)
-    if use_delay:
-        lo[-1], hi[-1] = 0.0, 0.5
-        x0[-1] = min(max(x0[-1], 1e-4), 0.5)
-    res = least_squares(fun, x0, bounds=(lo, hi), x_scale=np.maximum(np.abs(x0), 1e-3), method="trf",
-                        max_nfev=5000, xtol=1e-12, ftol=1e-12)
+    res = None
+    for x0 in starts:
+        if not use_delay:
+            x0 = x0[: nb + na]
+        lo = np.full(len(x0), -np.inf)
+        hi = np.full(len(x0), np.inf)
+        if use_delay:
+            lo[-1], hi[-1] = 0.0, 0.5
+            x0[-1] = min(max(x0[-1], 1e-4), 0.5)
+        r = least_squares(fun, x0, bounds=(lo, hi), x_scale=np.maximum(np.abs(x0), 1e-3), method="trf",
+                          max_nfev=5000, xtol=1e-12, ftol=1e-12)
+        if res is None or r.cost < res.cost:
+            res = r
     num, den, tau = unpack(res.x)
     return TFFit(output, input, num, den, float(tau), float(2 * res.cost), pr.w_min, pr.w_max)

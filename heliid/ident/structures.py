@@ -75,6 +75,9 @@ class Structure:
     base: dict[str, np.ndarray] = field(default_factory=dict)
     trim: dict[str, Any] = field(default_factory=dict)
     description: str = ""
+    #: known actuator (servo) dynamics in series with each input, not identified: {input: (wn_rad_s,
+    #: zeta, order)}; used by frequency_response (the frequency-domain fit), not by matrices()
+    actuators: dict[str, tuple[float, float, int]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         n, m, p = len(self.states), len(self.inputs), len(self.outputs)
@@ -221,7 +224,18 @@ class Structure:
         jw = 1j * w[:, None, None]
         X = np.linalg.solve(jw * M[None] - F[None], np.broadcast_to(G, (len(w),) + G.shape).astype(complex))
         Y = H0[None] @ X + jw * (H1[None] @ X)
-        return Y * np.exp(-1j * np.outer(w, tau))[:, None, :]
+        return Y * (np.exp(-1j * np.outer(w, tau)) * self.actuator_response(w))[:, None, :]
+
+    def actuator_response(self, w: np.ndarray) -> np.ndarray:
+        """Known servo dynamics [freq, input] (ones where none is given)."""
+        s = 1j * np.asarray(w, dtype=float)[:, None]
+        out = np.ones((s.shape[0], len(self.inputs)), dtype=complex)
+        for k, u in enumerate(self.inputs):
+            if u in self.actuators:
+                wn, zeta, order = self.actuators[u]
+                out[:, k] = (wn / (s[:, 0] + wn)) if int(order) == 1 else wn**2 / (s[:, 0]**2 + 2 * zeta * wn * s[:, 0]
+                                                                                  + wn**2)
+        return out
 
     def parameter_map(self) -> list[dict[str, Any]]:
         """Where each matrix parameter sits in A, B, C, D (valid when M = I and H1 = 0, as shipped)."""
@@ -270,8 +284,8 @@ def _physical_defaults(params) -> dict[str, float]:
         "L_b": (kb + T * lhg) / Jx,  # eq. 9 linearized: L = (k_beta + T l_hg) sin b_s
         "M_a": (kb + T * lhg) / Jy,
         "inv_tau": 1.0 / tau,
-        "A_b": Ab,
-        "B_a": -Ab,  # eq. 16: A_b = -B_a
+        "A_b": Ab / tau,  # eq. 16 coupling, entering eq. 13 as A_b / tau_mr (docs/model.md)
+        "B_a": -Ab / tau,  # eq. 16: A_b = -B_a
         "B_lat": g("k_lat", 0.53) / tau,  # eqs. 13, 15
         "A_lon": g("k_lon", 0.54) / tau,
         "N_r": -N_d * kp - 0.5,  # eq. 17 loop closed through the tail rotor, small bare damping
@@ -301,6 +315,25 @@ def _from_linear(linear, states, inputs) -> dict[tuple[str, str, str], float]:
             if c in un:
                 out[("G", r, c)] = float(B[sn.index(r), un.index(c)])
     return out
+
+
+def _actuators(params, inputs, actuators):
+    """Known servo dynamics per input: True (from params: servo_wn, servo_zeta, servo_order), None/False, or a
+    dict {input: (wn, zeta, order)}."""
+    if not actuators:
+        return {}
+    if isinstance(actuators, dict):
+        return {k: tuple(v) for k, v in actuators.items()}
+    if params is None:
+        try:
+            from heliid.model import HelicopterParams
+
+            params = HelicopterParams.paper()
+        except Exception:  # pragma: no cover
+            return {u: (38.0, 0.5, 2) for u in inputs}
+    wn, zeta = float(params.servo_wn), float(params.servo_zeta)
+    order = int(getattr(params, "servo_order", 2))
+    return {u: (wn, zeta, order) for u in inputs}
 
 
 def _build(name, states, inputs, outputs, spec, fixed, start, linear, free, description, delays=True,
@@ -348,7 +381,7 @@ INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
 
 
 def paper9(params=None, linear=None, free: Iterable[str] | None = None, outputs: Sequence[str] | None = None,
-           trim_attitude: tuple[float, float] = (0.0, 0.0)) -> Structure:
+           trim_attitude: tuple[float, float] = (0.0, 0.0), actuators=True) -> Structure:
     """The paper's 9-state attitude model (eq. 19), flapping a_s, b_s hidden, yaw-gyro integrator state.
 
     params : HelicopterParams for start values (default: the paper's); linear : a LinearModel with the
@@ -380,18 +413,20 @@ def paper9(params=None, linear=None, free: Iterable[str] | None = None, outputs:
         ("N_ped", "G", "r", "delta_ped", True, False, "1/s^2", "yaw control power through the gyro, eq. 17"),
         ("K_a", "G", "yaw_int", "delta_ped", True, False, "1/s", "gyro command gain K_a, eq. 17"),
         ("N_col", "G", "r", "delta_col", True, True, "1/s^2", "yaw moment per collective (rotor torque), eq. 9"),
+        ("L_col", "G", "p", "delta_col", False, True, "1/s^2", "roll moment per collective (tail rotor, hub)"),
         ("L_yi", "F", "p", "yaw_int", False, True, "1/s^2", "roll moment from tail-rotor thrust, eq. 12"),
         ("L_r", "F", "p", "r", False, True, "1/s", "roll moment from tail-rotor thrust, eq. 12"),
         ("L_ped", "G", "p", "delta_ped", False, True, "1/s^2", "roll moment from tail-rotor thrust, eq. 12"),
         ("L_a", "F", "p", "a_s", False, True, "1/s^2", "roll moment per longitudinal flapping"),
         ("M_b", "F", "q", "b_s", False, True, "1/s^2", "pitch moment per lateral flapping"),
     ]
-    return _build("paper9", states, INPUTS, outputs, spec, fixed, d, linear, free,
-                  "9-state attitude model of eq. 19 (flapping hidden, yaw gyro integrator state)")
+    s = _build("paper9", states, INPUTS, outputs, spec, fixed, d, linear, free,
+               "9-state attitude model of eq. 19 (flapping hidden, yaw gyro integrator state)")
+    return replace(s, actuators=_actuators(params, INPUTS, actuators))
 
 
 def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: Sequence[str] | None = None,
-          trim_attitude: tuple[float, float] = (0.0, 0.0)) -> Structure:
+          trim_attitude: tuple[float, float] = (0.0, 0.0), actuators=True) -> Structure:
     """Hover model with u, v, w: Mettler-style coupled rotor-fuselage structure (12 states)."""
     states = ["u", "v", "w", "phi", "theta", "psi", "p", "q", "r", "a_s", "b_s", "yaw_int"]
     outputs = list(outputs or ["u", "v", "w", "phi", "theta", "p", "q", "r"])
@@ -431,8 +466,9 @@ def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: 
         ("A_u", "F", "a_s", "u", False, True, "rad s/m", "speed flapping (ERRATA eq. 13)"),
         ("B_v", "F", "b_s", "v", False, True, "rad s/m", "speed flapping (ERRATA eq. 13)"),
     ]
-    return _build("hover", states, INPUTS, outputs, spec, fixed, d, linear, free,
-                  "hover model with translational velocities (Mettler-style rotor-fuselage coupling)")
+    s = _build("hover", states, INPUTS, outputs, spec, fixed, d, linear, free,
+               "hover model with translational velocities (Mettler-style rotor-fuselage coupling)")
+    return replace(s, actuators=_actuators(params, INPUTS, actuators))
 
 
 STRUCTURES = {"paper9": paper9, "hover": hover}

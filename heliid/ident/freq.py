@@ -1,0 +1,331 @@
+"""Frequency-domain identification from flights to MODEL.json: the whole CIFER-style pipeline.
+
+``identify_freq(flights, structure="paper9")``: find the sweep records (segment markers, or detection
+on the actuator signals), compute conditioned composite FRFs of the fit outputs to every actuator,
+select each pair's fit range (coherence >= 0.6), fit the grey-box structure minimizing J_ave,
+compute Cramer-Rao bounds and insensitivities, reduce the structure (drop the worst of I > 10 % or
+CR > 20 %, refit, repeat), map back to physical parameters with propagated uncertainty, and return an
+:class:`IdentifiedModel` ready to save as MODEL.json.
+
+Sweeps are flown with a stabilizer engaged: identify from the actuator (mixer) signals, which is what
+the flight's ``delta_*`` channels are, and all inputs are conditioned on one another.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from heliid.errors import IdentificationError
+from heliid.ident.fit import StateSpaceFit, fit_statespace, select_pairs
+from heliid.ident.frf import COHERENCE_MIN, FRF, compute_frfs
+from heliid.ident.model_file import IdentifiedModel
+from heliid.ident.stats import FitStats, fit_statistics, reduce_structure
+from heliid.ident.structures import Structure, get_structure
+
+__all__ = ["FreqIdentResult", "identify_freq", "find_sweeps", "sweep_records", "build_model",
+           "physical_parameters", "DEFAULT_FIT_OUTPUTS"]
+
+#: outputs whose FRFs are fitted by default. Attitudes and velocities are integrals of the rates and
+#: accelerations; their low-frequency FRF points suffer window leakage (docs/identification-freq.md).
+DEFAULT_FIT_OUTPUTS = {"paper9": ["p", "q", "r"], "hover": ["p", "q", "r", "u", "v", "w"]}
+INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
+
+
+@dataclass
+class FreqIdentResult:
+    model: IdentifiedModel
+    frf: FRF
+    fit: StateSpaceFit
+    stats: FitStats
+    log: list[dict[str, Any]]
+    physical: dict[str, dict[str, float]]
+    records: list[dict[str, Any]] = field(default_factory=list)
+
+    def parameter_rows(self) -> list[dict[str, Any]]:
+        return list(self.model.parameters)
+
+
+# ----------------------------------------------------------------------------------------------- records
+def find_sweeps(flight, inputs: Sequence[str] = INPUTS, min_length_s: float = 15.0) -> list[dict[str, Any]]:
+    """The flight's sweep segments: its ``kind == "sweep"`` markers, else detected on the actuators.
+
+    Detection: per input, the 4 s moving rms of the signal minus its 2 s moving mean; a sweep is a span
+    of at least ``min_length_s`` where it exceeds a quarter of its maximum and three times its median.
+    """
+    marked = [dict(s) for s in flight.segments if s.get("kind") == "sweep"]
+    if marked:
+        return marked
+    df = flight.uniform
+    t = df["time"].to_numpy(dtype=float)
+    if len(t) < 10:
+        return []
+    dt = float(np.median(np.diff(t)))
+    out = []
+    for name in inputs:
+        if name not in df.columns:
+            continue
+        x = df[name].to_numpy(dtype=float)
+        x = np.nan_to_num(x - np.nanmean(x))
+        n2, n4 = max(1, int(2.0 / dt)), max(1, int(4.0 / dt))
+        hp = x - np.convolve(x, np.ones(n2) / n2, mode="same")
+        rms = np.sqrt(np.convolve(hp**2, np.ones(n4) / n4, mode="same"))
+        if rms.max() <= 0:
+            continue
+        on = rms > max(0.25 * rms.max(), 3.0 * np.median(rms))
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+        for a, b in zip(edges[::2], edges[1::2]):
+            if (b - a) * dt >= min_length_s:
+                out.append({"kind": "sweep", "axis": name.removeprefix("delta_"), "t_start": float(t[a]),
+                            "t_end": float(t[min(b, len(t) - 1)]), "detected": True})
+    return sorted(out, key=lambda s: s["t_start"])
+
+
+def _as_flights(flights) -> list[tuple[str, Any]]:
+    from heliid.logs.flight import Flight, read_flight
+
+    if isinstance(flights, (Flight, str, os.PathLike)):
+        flights = [flights]
+    out = []
+    for k, f in enumerate(flights):
+        if isinstance(f, (str, os.PathLike)):
+            out.append((str(f), read_flight(f)))
+        else:
+            out.append((str(f.meta.get("source", f"flight {k}")), f))
+    return out
+
+
+def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[str] = INPUTS):
+    """(records, descriptions): the uniform table cut to each chosen sweep segment.
+
+    segments : None (every sweep found by :func:`find_sweeps`), or a list of segment indices into the
+        sweeps of the first flight, strings "FLIGHT:INDEX" (FLIGHT = position in ``flights``) or axis names
+        ("lat", "lon", ...), or dicts with t_start/t_end (and optional "flight").
+    """
+    fl = _as_flights(flights)
+    found = [(k, s) for k, (_, f) in enumerate(fl) for s in find_sweeps(f, inputs)]
+    chosen: list[tuple[int, dict]] = []
+    if segments is None:
+        chosen = found
+    else:
+        per_flight = {k: [s for kk, s in found if kk == k] for k in range(len(fl))}
+        for sel in segments:
+            if isinstance(sel, dict):
+                chosen.append((int(sel.get("flight", 0)), sel))
+            elif isinstance(sel, int) or (isinstance(sel, str) and sel.isdigit()):
+                idx = int(sel)
+                if idx >= len(per_flight[0]):
+                    raise IdentificationError(f"segment {idx}: the first flight has {len(per_flight[0])} sweeps")
+                chosen.append((0, per_flight[0][idx]))
+            elif isinstance(sel, str) and ":" in sel:
+                a, b = sel.split(":", 1)
+                fk, idx = int(a), int(b)
+                if fk >= len(fl) or idx >= len(per_flight[fk]):
+                    raise IdentificationError(f"segment {sel}: no such flight/sweep")
+                chosen.append((fk, per_flight[fk][idx]))
+            else:  # axis name
+                hits = [(k, s) for k, s in found if s.get("axis") == str(sel).removeprefix("delta_")]
+                if not hits:
+                    raise IdentificationError(f"segment {sel!r}: no sweep of that axis in the flights")
+                chosen.extend(hits)
+    if not chosen:
+        raise IdentificationError("no sweep segments: the flights have no sweep markers and none were detected")
+    records, desc = [], []
+    for k, seg in chosen:
+        src, f = fl[k]
+        df = f.uniform
+        cut = df[(df["time"] >= seg["t_start"]) & (df["time"] <= seg["t_end"])]
+        records.append(cut)
+        desc.append({"flight": src, "flight_index": k, "axis": seg.get("axis"), "t_start": float(seg["t_start"]),
+                     "t_end": float(seg["t_end"]), "detected": bool(seg.get("detected", False))})
+    return records, desc
+
+
+# ----------------------------------------------------------------------------------------------- physical map
+def _prior_params(params):
+    if params is not None:
+        return params
+    try:
+        from heliid.model import HelicopterParams
+
+        return HelicopterParams.paper()
+    except Exception:  # pragma: no cover - model stage absent
+        return None
+
+
+def physical_parameters(structure: Structure, stats: FitStats, params=None) -> dict[str, dict[str, float]]:
+    """Physical parameters the identified derivatives determine, with 1-sigma from the covariance.
+
+    k_beta (eq. 9: L_b = (k_beta + T l_hg)/Jx with T = m g; also from M_a with Jy), tau_mr and the Lock
+    number (eq. 14), k_lat, k_lon (eqs. 13, 15: B_lat = k_lat/tau_mr), and the yaw gyro's K_a and
+    k_p/k_i (eq. 17). Mass, inertias, radius, rotor speed and hinge offset come from ``params``.
+    """
+    p = _prior_params(params)
+    vals = {q.name: q.value for q in structure.params}
+    free = list(stats.names)
+    cov = stats.covariance
+    g = lambda k, d: float(getattr(p, k, d)) if p is not None else d  # noqa: E731
+    m, grav, Jx, Jy = g("mass", 7.6), g("g", 9.81), g("Jx", 0.19), g("Jy", 0.46)
+    R, om, e, lhg = g("R_mr", 0.82), g("omega_mr", 175.2), g("e_mr", 0.0), g("l_hg", 0.25)
+    T = m * grav
+    yi = structure.states.index("yaw_int") if "yaw_int" in structure.states else None
+    c_yaw = 1.0
+    if yi is not None and "r" in structure.states:
+        c_yaw = -float(structure.base["F"][yi, structure.states.index("r")]) or 1.0
+    maps: dict[str, tuple[Callable[[dict], float], str]] = {}
+    if "L_b" in vals:
+        maps["k_beta_from_L_b"] = (lambda v: v["L_b"] * Jx - T * lhg, "N m/rad")
+    if "M_a" in vals:
+        maps["k_beta_from_M_a"] = (lambda v: v["M_a"] * Jy - T * lhg, "N m/rad")
+    if "inv_tau" in vals:
+        maps["tau_mr"] = (lambda v: 1.0 / v["inv_tau"], "s")
+        maps["lock_number"] = (lambda v: 48 * R * v["inv_tau"] / (om * (3 * R - 8 * e)), "-")  # eq. 14
+        if "B_lat" in vals:
+            maps["k_lat"] = (lambda v: v["B_lat"] / v["inv_tau"], "rad/rad")
+        if "A_lon" in vals:
+            maps["k_lon"] = (lambda v: v["A_lon"] / v["inv_tau"], "rad/rad")
+    if "K_a" in vals:
+        maps["gyro_Ka"] = (lambda v: v["K_a"] / c_yaw, "(rad/s)/rad")
+        if "N_ped" in vals and "N_yi" in vals:
+            maps["gyro_kp_over_ki"] = (lambda v: v["N_ped"] / (v["K_a"] * v["N_yi"]), "s")
+    out = {}
+    for name, (fn, unit) in maps.items():
+        val = fn(vals)
+        grad = np.zeros(len(free))
+        for k, pn in enumerate(free):
+            h = 1e-6 * max(abs(vals[pn]), 1e-3)
+            vp = dict(vals)
+            vp[pn] += h
+            grad[k] = (fn(vp) - val) / h
+        var = float(grad @ cov @ grad) if len(free) else 0.0
+        sigma = math.sqrt(var) if np.isfinite(var) and var >= 0 else float("inf")
+        out[name] = {"value": float(val), "sigma": sigma, "unit": unit,
+                     "cr_percent": 100 * sigma / abs(val) if val else float("inf")}
+    return out
+
+
+# ----------------------------------------------------------------------------------------------- model
+def build_model(fit: StateSpaceFit, stats: FitStats, trim: dict | None = None, physical: dict | None = None,
+                log: list | None = None, provenance: dict | None = None, truth: dict | None = None
+                ) -> IdentifiedModel:
+    """IdentifiedModel (MODEL.json) from a state-space fit and its statistics."""
+    s = fit.structure
+    A, B, C, D = s.state_space()
+    idx = {n: k for k, n in enumerate(stats.names)}
+    params = []
+    for q in s.params:
+        k = idx.get(q.name)
+        row = {"name": q.name, "value": float(q.value), "unit": q.unit, "description": q.description,
+               "free": k is not None,
+               "cr_percent": float(stats.cr_percent[k]) if k is not None else None,
+               "insensitivity_percent": float(stats.insensitivity_percent[k]) if k is not None else None,
+               "cr": float(stats.cr[k]) if k is not None else None}
+        if truth and q.name in truth:
+            row["truth"] = float(truth[q.name])
+        params.append(row)
+    model_resp = fit.response()
+    frf = fit.frf
+    pairs = []
+    for pr in fit.pairs:
+        j, i = frf.index(pr.output, pr.input)
+        pairs.append({"output": pr.output, "input": pr.input, "w_min_rad_s": pr.w_min, "w_max_rad_s": pr.w_max,
+                      "n_points": int(pr.mask.sum()), "J": fit.cost[pr.name], "mask": pr.mask.astype(int),
+                      "model_real": model_resp[:, j, i].real, "model_imag": model_resp[:, j, i].imag})
+    frf_d = frf.to_dict()
+    frf_d["meta"] = {k: v for k, v in frf.meta.items() if k != "windows"}
+    extra = {
+        "fit": {"method": "frequency-domain (CIFER cost)", "J_ave": fit.J_ave, "cost": dict(fit.cost),
+                "pairs": pairs, "coherence_min": COHERENCE_MIN, "reduction_log": log or [],
+                "correlation": {"names": list(stats.names), "matrix": stats.correlation},
+                "optimizer": {"success": fit.success, "message": fit.message, "nfev": fit.nfev}},
+        "frf": frf_d,
+        "physical_parameters": physical or {},
+        "structure_definition": {
+            "name": s.name, "states": s.states, "inputs": s.inputs, "outputs": s.outputs,
+            "base": {k: v for k, v in s.base.items()},
+            "params": [{"name": q.name, "value": q.value, "entries": [list(e) for e in q.entries], "free": q.free,
+                        "lower": q.lower if np.isfinite(q.lower) else None,
+                        "upper": q.upper if np.isfinite(q.upper) else None, "delay_of": q.delay_of}
+                       for q in s.params]},
+        "named_matrices": {"A": {"rows": s.states, "cols": s.states}, "B": {"rows": s.states, "cols": s.inputs},
+                           "C": {"rows": s.outputs, "cols": s.states}, "D": {"rows": s.outputs, "cols": s.inputs}},
+        "provenance": provenance or {},
+    }
+    free = list(stats.names)
+    cov = {"names": free, "matrix": np.where(np.isfinite(stats.covariance), stats.covariance, 0.0)}
+    return IdentifiedModel(
+        A=A, B=B, C=C, D=D, states=list(s.states), inputs=list(s.inputs), outputs=list(s.outputs),
+        structure=s.name, source="identified",
+        input_delay_s={u: float(t) for u, t in zip(s.inputs, s.delays())},
+        parameters=params, parameter_map=s.parameter_map() if s.is_standard() else [],
+        covariance=cov, trim=trim or {}, extra=extra)
+
+
+def _trim_of(records, states, inputs) -> dict[str, Any]:
+    import pandas as pd
+
+    df = pd.concat(records, ignore_index=True)
+    x = {n: float(df[n].mean()) for n in states if n in df.columns}
+    u = {n: float(df[n].mean()) for n in inputs if n in df.columns}
+    return {"x": x, "u": u, "flight_condition": {"kind": "mean over the sweep records"}}
+
+
+# ----------------------------------------------------------------------------------------------- pipeline
+def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequence | None = None,
+                  pairs: Sequence | None = None, free: Sequence[str] | None = None,
+                  progress: Callable[[float], None] | None = None, *, outputs: Sequence[str] | None = None,
+                  w_min_rad_s: float | None = None, w_max_rad_s: float = 40.0, n_freq: int = 120,
+                  reduce: bool = True, params=None, linear=None, truth: dict | None = None,
+                  frf: FRF | None = None) -> FreqIdentResult:
+    """Identify ``structure`` from the sweeps of ``flights`` (Flight objects or flight folders).
+
+    pairs : "output/input" strings to fit (default: every pair of the fit outputs with coherence >= 0.6
+        over at least a quarter of the grid). free : parameter names to identify (default: the
+        structure's). params / linear : the physical prior (HelicopterParams / heliid.model LinearModel
+        of the same reduction) for start values and fixed entries. frf : reuse FRFs computed before.
+    """
+    prog = progress or (lambda f: None)
+    kw = {}
+    if not isinstance(structure, Structure):
+        kw = {"params": params, "linear": linear}
+    s = get_structure(structure, **kw)
+    if free is not None:
+        s = s.with_free(free)
+    if outputs is None:
+        if pairs:
+            outputs = list(dict.fromkeys((p.split("/")[0] if isinstance(p, str) else p[0]) for p in pairs))
+        else:
+            outputs = DEFAULT_FIT_OUTPUTS.get(s.name, [o for o in s.outputs if o in ("p", "q", "r")])
+    records, desc = ([], [])
+    if frf is None:
+        records, desc = sweep_records(flights, segments, s.inputs)
+        prog(0.02)
+        frf = compute_frfs(records, s.inputs, outputs, w_min_rad_s=w_min_rad_s, w_max_rad_s=w_max_rad_s,
+                           n_freq=n_freq, progress=lambda f: prog(0.02 + 0.18 * f))
+    prog(0.2)
+    fit_pairs = select_pairs(frf, pairs)
+    fit = fit_statespace(frf, s, fit_pairs, progress=lambda f: prog(0.2 + 0.3 * f))
+    if reduce:
+        fit, stats, log = reduce_structure(fit, progress=lambda f: prog(0.5 + 0.45 * f))
+    else:
+        stats = fit_statistics(fit)
+        log = [{"step": 0, "dropped": None, "reason": "initial fit (no reduction)", "J_ave": fit.J_ave,
+                "n_free": len(stats.names)}]
+    physical = physical_parameters(fit.structure, stats, _prior_params(params))
+    trim = _trim_of(records, s.states, s.inputs) if records else {}
+    prov = {"by": "heliid.ident.freq.identify_freq", "flights": sorted({d["flight"] for d in desc}),
+            "segments": desc, "settings": {"structure": s.name, "fit_outputs": list(outputs),
+                                           "pairs": [p.name for p in fit_pairs], "w_min_rad_s": w_min_rad_s,
+                                           "w_max_rad_s": w_max_rad_s, "n_freq": n_freq, "reduce": reduce,
+                                           "windows_s": frf.meta.get("windows_s")}}
+    for d in desc:
+        if Path(d["flight"]).is_dir():
+            d["flight"] = str(Path(d["flight"]).resolve())
+    model = build_model(fit, stats, trim, physical, log, prov, truth)
+    prog(1.0)
+    return FreqIdentResult(model, frf, fit, stats, log, physical, desc)
