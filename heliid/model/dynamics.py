@@ -41,8 +41,12 @@ def inflow_solve(c0, mu2, w_r, K, two_rho_A, k_ge):  # pragma: no cover - compil
     """
     kk = K * k_ge / two_rho_A
     cc = K * c0 / two_rho_A
-    # start from the hover quadratic v|v| + kk v - cc = 0 (exact for mu2 = w_r = 0)
+    # start from the smaller of two bounds (exact for w_r = 0 in their limits): the hover quadratic
+    # v|v| + kk v = cc (s = |v|) and the edgewise-flight estimate (s = sqrt(mu2 + w_r^2))
     v = 0.5 * (-kk + math.sqrt(kk * kk + 4.0 * abs(cc)))
+    v_fwd = abs(cc) / (math.sqrt(mu2 + w_r * w_r) + kk)
+    if v_fwd < v:
+        v = v_fwd
     if cc < 0.0:
         v = -v
     for _ in range(NEWTON_MAXIT):
@@ -77,12 +81,12 @@ def ground_effect_factor(z_hub, R, ge_scale):  # pragma: no cover - compiled
     return 1.0 - ge_scale * (1.0 - kh)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clip(x, lo, hi):  # pragma: no cover - compiled
     return lo if x < lo else (hi if x > hi else x)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _servo(pos, rate, cmd, lo, hi, rmax, wn, zeta, order, xdot, i_pos, i_rate):  # pragma: no cover
     """Servo with position and rate limits: second order (wn, zeta) or first order (pole at wn)."""
     cmd = _clip(cmd, lo, hi)
@@ -101,16 +105,13 @@ def _servo(pos, rate, cmd, lo, hi, rmax, wn, zeta, order, xdot, i_pos, i_rate): 
 
 
 @njit(cache=True)
-def _core(x, u, uw, vw, ww, p, xdot):  # pragma: no cover - compiled
-    """Everything: writes xdot, returns the OUTPUT_NAMES values as a tuple. (uw, vw, ww) is body-axis wind."""
+def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs):  # pragma: no cover - compiled
+    """Everything: writes xdot, returns the OUTPUT_NAMES values as a tuple. (uw, vw, ww) is body-axis wind;
+    (sf, cf, st, ct, ss, cs) are sin/cos of phi, theta, psi (computed once by the caller)."""
     m, g = p[P.P_MASS], p[P.P_G]
     sense = p[P.P_SENSE]
     R, omega = p[P.P_R], p[P.P_OMEGA]
     rho = p[P.P_RHO]
-    phi, theta, psi = x[6], x[7], x[8]
-    sf, cf = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    ss, cs = math.sin(psi), math.cos(psi)
     # R_nb, body to NED (eq. 2 corrected)
     r00, r01, r02 = ct * cs, sf * st * cs - cf * ss, cf * st * cs + sf * ss
     r10, r11, r12 = ct * ss, sf * st * ss + cf * cs, cf * st * ss - sf * cs
@@ -288,13 +289,14 @@ def rhs(x, u, wind_ned, pvec, xdot):  # pragma: no cover - compiled
     uw = ct * cs * wn_ + ct * ss * we_ - st * wd_
     vw = (sf * st * cs - cf * ss) * wn_ + (sf * st * ss + cf * cs) * we_ + sf * ct * wd_
     ww = (cf * st * cs + sf * ss) * wn_ + (cf * st * ss - sf * cs) * we_ + cf * ct * wd_
-    _core(x, u, uw, vw, ww, pvec, xdot)
+    _core(x, u, uw, vw, ww, pvec, xdot, sf, cf, st, ct, ss, cs)
 
 
 @njit(cache=True)
 def rhs_body_wind(x, u, wind_body, pvec, xdot):  # pragma: no cover - compiled
     """As :func:`rhs` with the wind given in body axes [u_wind, v_wind, w_wind] (the E' inputs, eq. 18)."""
-    _core(x, u, wind_body[0], wind_body[1], wind_body[2], pvec, xdot)
+    _core(x, u, wind_body[0], wind_body[1], wind_body[2], pvec, xdot,
+          math.sin(x[6]), math.cos(x[6]), math.sin(x[7]), math.cos(x[7]), math.sin(x[8]), math.cos(x[8]))
 
 
 @njit(cache=True)
@@ -308,7 +310,7 @@ def rhs_outputs(x, u, wind_ned, pvec, xdot, out):  # pragma: no cover - compiled
     uw = ct * cs * wn_ + ct * ss * we_ - st * wd_
     vw = (sf * st * cs - cf * ss) * wn_ + (sf * st * ss + cf * cs) * we_ + sf * ct * wd_
     ww = (cf * st * cs + sf * ss) * wn_ + (cf * st * ss - sf * cs) * we_ + cf * ct * wd_
-    res = _core(x, u, uw, vw, ww, pvec, xdot)
+    res = _core(x, u, uw, vw, ww, pvec, xdot, sf, cf, st, ct, ss, cs)
     for i in range(N_OUTPUTS):
         out[i] = res[i]
 

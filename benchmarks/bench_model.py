@@ -1,0 +1,95 @@
+"""Speed of heliid.model: rhs per call (target < 0.5 us, compiled loop), trim and linearization times.
+
+Baseline measured in the same run: the same rhs called one at a time from Python (what scipy's solve_ivp
+pays per evaluation), and a compiled loop that only copies x into xdot (the memory/loop floor).
+Run: python benchmarks/bench_model.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numba import njit
+
+from heliid.model import HelicopterParams, linearize, rest_on_ground, rhs, trim
+
+TARGET_NS = 500.0
+
+
+@njit(cache=True)
+def _loop(n, x, u, w, pv, xdot):
+    acc = 0.0
+    base = x[3]
+    for i in range(n):
+        x[3] = base + 1e-9 * (i & 1023)      # vary the input so nothing is hoisted
+        rhs(x, u, w, pv, xdot)
+        acc += xdot[5]
+    x[3] = base
+    return acc
+
+
+@njit(cache=True)
+def _floor(n, x, xdot):
+    acc = 0.0
+    for i in range(n):
+        x[3] = 1e-9 * (i & 1023)
+        for k in range(x.size):
+            xdot[k] = x[k]
+        acc += xdot[5]
+    return acc
+
+
+def _best(fn, repeat=5):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def main() -> None:
+    p = HelicopterParams.paper()
+    pv = p.to_vector()
+    w0 = np.zeros(3)
+    t = time.perf_counter()
+    hover = trim(p)
+    t_trim_first = time.perf_counter() - t
+    cases = {
+        "hover OGE": (hover.x.copy(), hover.u.copy()),
+        "forward 10 m/s": tuple(a.copy() for a in (trim(p, speed_n=10.0).x, trim(p, speed_n=10.0).u)),
+        "hover 0.65 m (IGE)": tuple(a.copy() for a in (trim(p, height=0.65).x, trim(p, height=0.65).u)),
+        "on skids": rest_on_ground(p),
+    }
+    xdot = np.empty(23)
+    n = 2_000_000
+    _loop(10, *cases["hover OGE"], w0, pv, xdot)
+    _floor(10, cases["hover OGE"][0].copy(), xdot)
+    floor_ns = _best(lambda: _floor(n, cases["hover OGE"][0].copy(), xdot)) / n * 1e9
+    print(f"compiled loop floor (copy 23 floats): {floor_ns:8.1f} ns/call")
+    results = {}
+    for name, (x, u) in cases.items():
+        ns = _best(lambda: _loop(n, x, u, w0, pv, xdot)) / n * 1e9  # noqa: B023
+        results[name] = ns
+        print(f"rhs, compiled loop, {name:20s}: {ns:8.1f} ns/call   {'OK' if ns < TARGET_NS else 'MISSED'}"
+              f" (target < {TARGET_NS:.0f} ns)")
+    x, u = cases["hover OGE"]
+    m = 20000
+    py_ns = _best(lambda: [rhs(x, u, w0, pv, xdot) for _ in range(m)], 3) / m * 1e9
+    print(f"rhs called from Python (solve_ivp-style baseline): {py_ns:8.1f} ns/call; "
+          f"compiled loop is {py_ns / results['hover OGE']:.1f}x faster")
+    t_trim = _best(lambda: trim(p), 3)
+    t_trim_fwd = _best(lambda: trim(p, speed_n=10.0), 3)
+    t_lin = _best(lambda: linearize(p, hover), 3)
+    t_rich = _best(lambda: linearize(p, hover, method="richardson"), 3)
+    print(f"trim hover: {t_trim * 1e3:.1f} ms (first call incl. JIT cache load {t_trim_first * 1e3:.0f} ms); "
+          f"trim 10 m/s: {t_trim_fwd * 1e3:.1f} ms")
+    print(f"linearize (central, 60 evals pairs): {t_lin * 1e3:.1f} ms; richardson check: {t_rich * 1e3:.1f} ms")
+    s = hover.summary()
+    print("hover trim: " + ", ".join(f"{k} {s[k]:.3f}" for k in ("collective_pitch_deg", "v_induced_m_s",
+                                                                 "torque_N_m", "tail_thrust_N", "phi_deg")))
+
+
+if __name__ == "__main__":
+    main()
