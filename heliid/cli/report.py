@@ -1,5 +1,20 @@
-"""`heliid report` (placeholder until its stage lands)."""
+"""`heliid report DIR`: one self-contained HTML file (and Markdown) from a `heliid validate` results folder."""
 
-from heliid.cli._common import placeholder_command
+from __future__ import annotations
 
-report = placeholder_command("report")
+import click
+
+from heliid.cli._common import console, user_errors
+
+
+@click.command(name="report")
+@click.argument("results_dir", type=click.Path(file_okay=False))
+@click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
+              help="HTML file to write (default DIR/report.html); the Markdown goes beside it (.md).")
+@user_errors
+def report(results_dir, out):
+    """Write report.html (figures embedded, no network needed) and report.md for a results folder."""
+    from heliid.validate import write_report
+
+    html_path, md_path = write_report(results_dir, out)
+    console.print(f"wrote {html_path} and {md_path}")

@@ -1,5 +1,103 @@
-"""`heliid validate` (placeholder until its stage lands)."""
+"""`heliid validate`: linear analysis, robustness, nonlinear scenario and Monte Carlo into a results folder.
 
-from heliid.cli._common import placeholder_command
+Thin shell over :func:`heliid.validate.validate`; ``heliid report DIR`` turns the folder into HTML/Markdown.
+"""
 
-validate = placeholder_command("validate")
+from __future__ import annotations
+
+import math
+
+import click
+
+from heliid.cli._common import console, print_table, progress_bar, user_errors
+from heliid.errors import HeliidError
+
+SCENARIO_NAMES = ["paper", "dryden_hover", "attitude_steps", "one_minus_cos_gust"]
+
+
+def _f(v, nd=3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf"
+    if isinstance(v, float) and math.isnan(v):
+        return "-"
+    return f"{v:.{nd}g}" if isinstance(v, float) else str(v)
+
+
+@click.command(name="validate")
+@click.option("--model", "model_path", required=True, help="MODEL.json (identified or physical linear model).")
+@click.option("--controller", required=True,
+              help="CONTROLLER.json under test (or 'stabilizer' for heliid.sim's baseline stabilizer).")
+@click.option("--baseline", "baselines", multiple=True, help="Baseline CONTROLLER.json (repeat for several).")
+@click.option("--scenario", type=click.Choice(SCENARIO_NAMES), default="paper", show_default=True,
+              help="Nonlinear scenario to fly.")
+@click.option("--duration", type=float, default=None,
+              help="Flight duration, s (paper: default 1231 s = the fixed phases + a 20-minute hover).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the wind turbulence, sensor noise and model samples.")
+@click.option("--monte-carlo", "monte_carlo", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Monte Carlo flights per controller (perturbed helicopter x wind seed).")
+@click.option("--mc-duration", type=float, default=60.0, show_default=True, help="Duration of each MC flight, s.")
+@click.option("--mc-seeds", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Wind seeds per parameter sample.")
+@click.option("--dask", "use_dask", is_flag=True, help="Run the Monte Carlo on a local Dask cluster.")
+@click.option("--scheduler", default=None, help="Address of an existing dask.distributed scheduler (tcp://...).")
+@click.option("--processes", "use_pool", is_flag=True, help="Run the Monte Carlo on a local process pool.")
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
+              help="Worker processes for --processes / --dask.")
+@click.option("--robustness-samples", type=click.IntRange(min=0), default=1000, show_default=True,
+              help="Models drawn from the identification covariance.")
+@click.option("--params", "params_file", default=None,
+              help="Helicopter parameter file (TOML) for the nonlinear flights (default: the paper's).")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Results folder to write.")
+@click.option("--report/--no-report", default=True, show_default=True, help="Also write report.html and report.md.")
+@user_errors
+def validate(model_path, controller, baselines, scenario, duration, seed, monte_carlo, mc_duration, mc_seeds,
+             use_dask, scheduler, use_pool, workers, robustness_samples, params_file, out_dir, report):
+    """Validate a controller (and baselines) on the model and the nonlinear helicopter."""
+    from heliid.validate import validate as run
+    from heliid.validate import write_report
+
+    if use_dask and use_pool:
+        raise HeliidError("choose one of --dask and --processes", where="options")
+    if scheduler and use_pool:
+        raise HeliidError("--scheduler runs on Dask; it cannot be combined with --processes", where="options")
+    backend = "dask" if (use_dask or scheduler) else ("process" if use_pool else "serial")
+    params = None
+    if params_file:
+        from heliid.model import HelicopterParams
+
+        params = HelicopterParams.from_file(params_file)
+    with progress_bar("validating", total=1.0) as advance:
+        done = [0.0]
+
+        def prog(f: float) -> None:
+            advance(max(0.0, f - done[0]))
+            done[0] = max(done[0], f)
+
+        res = run(model_path, controller, baselines, scenario=scenario, out_dir=out_dir, duration_s=duration,
+                  seed=seed, monte_carlo=monte_carlo, mc_duration_s=mc_duration, mc_seeds=mc_seeds, backend=backend,
+                  workers=workers, address=scheduler, robustness_samples=robustness_samples, params=params,
+                  progress=prog)
+    rows = []
+    for n in res["meta"]["controllers"]:
+        la = res["linear"].get(n)
+        rb = res["robustness"].get(n)
+        fl = res["flights"].get(n, {})
+        gm = min((r["gm_db"] for r in la["loops"]), default=None) if la else None
+        pm = min((r["pm_deg"] for r in la["loops"]), default=None) if la else None
+        hov = [p for p in fl.get("phases", []) if p.get("kind") in ("hover", "flight") and p.get("flown")]
+        main = max(hov, key=lambda p: p["t_end"] - p["t_start"]) if hov else {}
+        status = "completed" if not fl.get("failure") else f"FAILED {fl['failure']['time']:.1f} s"
+        rows.append([n, "-" if not la else ("yes" if la["stable"] else "NO"), _f(gm), _f(pm),
+                     "-" if not rb else _f(rb["share_stable"], 4), status, _f(main.get("pos_h_rms_cm")),
+                     _f(main.get("pos_h_max_cm")), _f(main.get("phi_err_rms_deg")), _f(main.get("theta_err_rms_deg"))])
+    print_table(f"validation: {res['meta']['scenario']}, {res['meta']['duration_s']:g} s, seed {seed}",
+                ["controller", "stable", "min GM dB", "min PM deg", "share stable", "flight", "pos rms cm",
+                 "pos max cm", "phi rms deg", "theta rms deg"], rows)
+    if report:
+        html_path, md_path = write_report(out_dir)
+        console.print(f"wrote {out_dir} and {html_path}")
+    else:
+        console.print(f"wrote {out_dir}")

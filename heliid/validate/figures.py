@@ -35,14 +35,15 @@ def _plt():
 
 def _shade(ax, phases: list[dict[str, Any]]) -> None:
     for ph in phases:
-        c = _PHASE_COLOURS.get(ph.get("kind", ph["name"]), "#ffffff")
+        c = _PHASE_COLOURS.get(ph.get("kind", ""), "#ffffff")
         ax.axvspan(ph["t_start"], ph["t_end"], color=c, alpha=0.8, lw=0, zorder=0)
 
 
 def _label_phases(ax, phases) -> None:
     ymax = ax.get_ylim()[1]
     for ph in phases:
-        ax.text(0.5 * (ph["t_start"] + ph["t_end"]), ymax, ph["name"], ha="center", va="bottom", fontsize=7)
+        ax.text(0.5 * (ph["t_start"] + ph["t_end"]), ymax, ph.get("phase", ph.get("name", "")), ha="center",
+                va="bottom", fontsize=7)
 
 
 def _save(fig, path: Path) -> Path:

@@ -1,0 +1,203 @@
+"""`validate`: the whole validation of a controller (and its baselines) on a model, into a results folder.
+
+Steps: linear analysis of every controller that has a linear state-feedback description; robustness over
+models drawn from the model's covariance; the nonlinear scenario flown by every controller with the same
+seed; optionally a Monte Carlo campaign (perturbed helicopters x wind seeds). The results folder holds
+``validation.json`` (everything the report shows), CSV tables, decimated flight tables (Parquet) and the
+figures; :func:`heliid.validate.report.write_report` turns it into HTML and Markdown.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any, Callable
+
+import pandas as pd
+
+from heliid import __version__
+from heliid._io import atomic_directory, atomic_write_json, to_json_text
+from heliid.errors import HeliidError
+from heliid.validate import figures
+from heliid.validate.campaign import run_campaign
+from heliid.validate.flight import fly_scenario, reference_table
+from heliid.validate.guidelines import check
+from heliid.validate.linear import as_linear_controller, linear_analysis
+from heliid.validate.montecarlo import fly_cases, make_cases, summarize_campaign
+from heliid.validate.report import RESULTS_FILE
+from heliid.validate.robust import robustness
+from heliid.validate.scenarios import build_scenario
+
+__all__ = ["validate", "controller_name"]
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+def controller_name(spec: Any, default: str) -> str:
+    """A display name: the CONTROLLER.json's name/kind, the object's name, or the default."""
+    if isinstance(spec, (str, os.PathLike)) and str(spec) != "stabilizer":
+        try:
+            d = json.loads(Path(spec).read_text(encoding="utf-8"))
+            return str(d.get("name") or d.get("kind") or Path(spec).stem)
+        except (OSError, ValueError, AttributeError):
+            return Path(spec).stem
+    if isinstance(spec, str):
+        return spec
+    return str(getattr(spec, "name", default))
+
+
+def _named(controller, baselines) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for i, spec in enumerate([controller, *baselines]):
+        n = controller_name(spec, "controller" if i == 0 else f"baseline{i}")
+        base, k = n, 2
+        while n in out:
+            n, k = f"{base}_{k}", k + 1
+        out[n] = spec
+    return out
+
+
+def _load_model(model):
+    if isinstance(model, (str, os.PathLike)):
+        from heliid.ident import load_model
+
+        return load_model(model), str(model)
+    return model, getattr(model, "structure", "model")
+
+
+def validate(model, controller, baselines=(), scenario: str = "paper", out_dir: str | os.PathLike | None = None,
+             duration_s: float | None = None, seed: int = 0, monte_carlo: int = 0, mc_duration_s: float | None = 60.0,
+             mc_seeds: int = 1, backend: str = "serial", workers: int = 2, address: str | None = None,
+             robustness_samples: int = 1000, params=None, overrides: dict[str, float] | None = None,
+             progress: Callable[[float], None] | None = None) -> dict[str, Any]:
+    """Validate ``controller`` against ``baselines`` on ``model`` and the nonlinear helicopter.
+
+    model : MODEL.json path or IdentifiedModel. controller, baselines : CONTROLLER.json paths, simulator
+    Controllers, or "stabilizer" (heliid.sim's BaselineStabilizer). scenario : a name of
+    :data:`heliid.validate.scenarios.SCENARIOS`. monte_carlo : flights per controller (0 = none), each
+    ``mc_duration_s`` long (None = the scenario's), ``mc_seeds`` wind seeds per parameter sample;
+    backend "serial" | "process" | "dask" (``address`` of a scheduler, else a LocalCluster).
+    Returns the results dict (what ``validation.json`` holds); writes the folder when out_dir is given.
+    """
+    mdl, model_label = _load_model(model)
+    ctrls = _named(controller, list(baselines))
+    names = list(ctrls)
+    tick = progress or (lambda f: None)
+    sc = build_scenario(scenario, duration_s, seed)
+    res: dict[str, Any] = {"format": "heliid.validation", "version": 1, "meta": {
+        "heliid_version": __version__, "model": model_label, "scenario": sc.name, "scenario_detail": sc.to_dict(),
+        "duration_s": sc.duration_s, "seed": int(seed), "controllers": names, "primary": names[0],
+        "baselines": names[1:], "controller_files": {n: str(s) if isinstance(s, (str, os.PathLike)) else
+                                                      type(s).__name__ for n, s in ctrls.items()}},
+        "linear": {}, "linear_skipped": {}, "robustness": {}, "robustness_skipped": {}, "flights": {},
+        "figures": {}}
+    # ---- linear analysis and robustness
+    analyses, samples = {}, {}
+    for n, spec in ctrls.items():
+        if isinstance(spec, str) and spec == "stabilizer":
+            res["linear_skipped"][n] = "heliid.sim's stabilizer has no state-feedback description on the model's states"
+            continue
+        try:
+            lc = as_linear_controller(spec)
+            la = linear_analysis(mdl, lc, overrides=overrides, name=n)
+        except HeliidError as exc:
+            res["linear_skipped"][n] = str(exc)
+            continue
+        analyses[n] = la
+        res["linear"][n] = la.to_dict()
+        if robustness_samples and mdl.covariance and mdl.parameter_map:
+            rb = robustness(mdl, lc, n=robustness_samples, seed=seed, overrides=overrides, name=n)
+            res["robustness"][n] = rb.to_dict()
+            samples[n] = rb.samples
+        else:
+            res["robustness_skipped"][n] = ("model has no parameter covariance" if robustness_samples
+                                            else "not asked (0 samples)")
+    tick(0.15)
+    # ---- nonlinear flights
+    flights = fly_scenario(sc, ctrls, params=params, seed=seed, overrides=overrides,
+                           progress=lambda f: tick(0.15 + 0.4 * f))
+    for n, fo in flights.items():
+        res["flights"][n] = fo.to_dict()
+    tick(0.55)
+    # ---- Monte Carlo
+    camp_df = None
+    if monte_carlo:
+        bad = [n for n, s in ctrls.items() if not isinstance(s, (str, os.PathLike))]
+        if bad:
+            raise HeliidError(f"Monte Carlo needs controllers given as files or 'stabilizer' (not {', '.join(bad)})")
+        cases = make_cases({n: str(s) for n, s in ctrls.items()}, sc.name, int(monte_carlo), seed=seed,
+                           duration_s=mc_duration_s if mc_duration_s is not None else duration_s,
+                           n_seeds=max(1, int(mc_seeds)))
+        camp_df = run_campaign(cases, fly_cases, backend=backend, workers=workers, address=address, batched=True,
+                               progress=lambda f: tick(0.55 + 0.4 * f))
+        res["campaign"] = {"n_flights": int(len(camp_df)), "n_per_controller": int(monte_carlo),
+                           "n_samples": int(camp_df["sample"].nunique()), "n_seeds": max(1, int(mc_seeds)),
+                           "backend": backend, "duration_s": mc_duration_s, "summary": summarize_campaign(camp_df),
+                           "checks": {}}
+        for n, d in res["campaign"]["summary"].items():
+            share = 1.0 - d["failed"] / max(1, d["n"])
+            res["campaign"]["checks"][n] = [
+                check("flight_completed", share, f"{n}: {d['failed']} of {d['n']} flights failed", overrides).to_dict()]
+    if out_dir is not None:
+        _write(Path(out_dir), res, sc, analyses, samples, flights, camp_df)
+    tick(1.0)
+    return res
+
+
+def _write(out: Path, res, sc, analyses, samples, flights, camp_df) -> None:
+    with atomic_directory(out) as tmp:
+        figdir = tmp / "figures"
+        figs = res["figures"]
+        fl = {n: {"truth": f.tables.get("truth"), "controller": f.tables.get("controller")} for n, f in flights.items()}
+        phases = [p for p in next(iter(flights.values())).phases if p["phase"] != "whole"] if flights else []
+        ref = reference_table(sc)
+        ref_plot = ref.iloc[:: max(1, len(ref) // 20000)]
+        if flights:
+            figs["fig4_attitude"] = _rel(figures.attitude_figure(fl, phases, figdir / "fig4_attitude.png",
+                                                                 reference=ref_plot), tmp)
+            figs["fig5_rates"] = _rel(figures.rates_figure(fl, phases, figdir / "fig5_rates.png"), tmp)
+            p6 = figures.outer_loop_figure(fl, phases, figdir / "fig6_outer_loop.png")
+            if p6 is not None:
+                figs["fig6_outer_loop"] = _rel(p6, tmp)
+            figs["fig7_path"] = _rel(figures.path_figure(fl, figdir / "fig7_path.png",
+                                                         None if sc.wind_toward_deg is None else
+                                                         (sc.wind_toward_deg + 180.0) % 360.0, ref_plot), tmp)
+        if analyses:
+            figs["bode"] = _rel(figures.bode_figure({n: a.curves for n, a in analyses.items()},
+                                                    figdir / "bode.png"), tmp)
+        if samples:
+            figs["robustness"] = _rel(figures.robustness_figure(samples, figdir / "robustness.png"), tmp)
+        if camp_df is not None and len(camp_df):
+            figs["campaign"] = _rel(figures.campaign_figure(camp_df, figdir / "campaign.png"), tmp)
+        # tables
+        rows = [{"controller": n, **r} for n, la in res["linear"].items() for r in la["loops"]]
+        if rows:
+            pd.DataFrame(rows).to_csv(tmp / "linear_loops.csv", index=False)
+        rows = [{"controller": n, **r} for n, f in res["flights"].items() for r in f["phases"]]
+        pd.DataFrame(rows).to_csv(tmp / "flight_metrics.csv", index=False)
+        checks = []
+        for sec in ("linear", "robustness", "flights"):
+            for n, d in res[sec].items():
+                checks += [{"section": sec, "controller": n, **c} for c in d.get("checks", [])]
+        pd.DataFrame(checks).to_csv(tmp / "checks.csv", index=False)
+        for n, df in samples.items():
+            df.to_csv(tmp / f"robustness_{_safe(n)}.csv", index_label="sample")
+        if camp_df is not None:
+            c = camp_df.copy()
+            c["options"] = c["options"].map(lambda o: to_json_text(o, indent=None))
+            c.to_csv(tmp / "campaign.csv", index=False)
+        (tmp / "flights").mkdir()
+        for n, f in flights.items():
+            for k, df in f.tables.items():
+                if df is not None:
+                    df.to_parquet(tmp / "flights" / f"{_safe(n)}_{k}.parquet")
+        atomic_write_json(tmp / RESULTS_FILE, res)
+
+
+def _rel(p: Path, root: Path) -> str:
+    return Path(p).relative_to(root).as_posix()
+
