@@ -1,5 +1,23 @@
-"""`heliid export-mcap` (placeholder until its stage lands)."""
+"""`heliid export-mcap`: a flight folder as a self-describing MCAP file (Foxglove, PlotJuggler)."""
 
-from heliid.cli._common import placeholder_command
+from __future__ import annotations
 
-export_mcap = placeholder_command("export-mcap")
+import click
+
+from heliid.cli._common import console, user_errors
+
+
+@click.command(name="export-mcap")
+@click.argument("flight", type=click.Path(file_okay=False))
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="MCAP file to write.")
+@click.option("--table", "tables", multiple=True, help="Export only this table (repeatable; default: all).")
+@user_errors
+def export_mcap(flight, out, tables) -> None:
+    """Write FLIGHT (a flight folder) to an MCAP file: one JSON-schema channel per table, zstd chunks,
+    the sidecar as metadata. `heliid import-log` reads it back bit for bit."""
+    from heliid.logs import export_mcap as _export
+    from heliid.logs import read_flight
+
+    fl = read_flight(flight)
+    path = _export(fl, out, tables=list(tables) or None)
+    console.print(f"wrote {path} ({len(tables) or len(fl.tables)} tables)")

@@ -10,7 +10,7 @@
 
 Thresholds: a gap is a step longer than 3 median sample intervals; jitter is flagged when the standard
 deviation of the sample interval (gaps excluded) exceeds 10 % of its median; an actuator is saturated
-when it sits within 0.5 % of its span from its extreme for runs of at least 10 samples covering at least
+when it sits at its extreme value (within 1e-6 of its span: clipped) for runs of at least 10 samples covering at least
 1 % of the samples.
 """
 
@@ -27,7 +27,7 @@ __all__ = ["check_quality", "timing_findings", "value_findings", "saturation_fin
 
 GAP_FACTOR = 3.0
 JITTER_LIMIT = 0.10
-SAT_SPAN_FRACTION = 0.005
+SAT_SPAN_FRACTION = 1e-6
 SAT_MIN_RUN = 10
 SAT_MIN_FRACTION = 0.01
 MAX_LISTED_GAPS = 20

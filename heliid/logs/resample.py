@@ -5,8 +5,8 @@ table identification uses. Per stream and channel:
 
 1. split the stream at gaps (a step longer than 3 median sample intervals, or backwards in time);
 2. if the stream is faster than the grid, low-pass it with a zero-phase (symmetric, centred) Kaiser FIR:
-   pass band to 0.4 x grid rate, stop band (>= 60 dB) from the grid's Nyquist 0.5 x grid rate, so
-   nothing above the grid's Nyquist folds back into the band identification uses;
+   pass band to 0.4 x grid rate (gain within +-0.02 dB, no phase shift), stop band (<= -60 dB) from the
+   grid's Nyquist 0.5 x grid rate, so nothing above it folds back into the band identification uses;
 3. evaluate a cubic spline through the (filtered) samples at the grid times inside each piece: grid
    points in gaps or outside the stream's span are NaN, never extrapolated.
 
@@ -160,7 +160,7 @@ def _resample_continuous(t: np.ndarray, y: np.ndarray, grid: np.ndarray, taps_fo
             j = np.clip(np.searchsorted(bad_t, g), 1, len(bad_t)) - 1
             near = np.minimum(np.abs(g - bad_t[j]), np.abs(g - bad_t[np.minimum(j + 1, len(bad_t) - 1)]))
             grid_step = float(grid[1] - grid[0]) if len(grid) > 1 else 0.0
-            reach = max(1.5 * float(np.median(np.diff(t_orig))), 0.5 * grid_step)
+            reach = 0.5 * max(float(np.median(np.diff(t_orig))), grid_step)  # grid points next to a NaN sample
             out[lo:hi][near < reach] = np.nan
     return out
 

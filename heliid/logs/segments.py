@@ -44,7 +44,7 @@ def marker_segments(tables: Mapping[str, pd.DataFrame]) -> list[dict[str, Any]]:
                         {
                             "kind": "flight_mode",
                             "t_start": float(t[a]),
-                            "t_end": float(t[b - 1]),
+                            "t_end": float(t[min(b, len(t) - 1)]),  # a mode lasts until the next starts
                             "mode": mode[a].item(),
                             "source": f"{name}.flight_mode",
                         }

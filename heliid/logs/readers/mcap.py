@@ -11,6 +11,8 @@ the schema name (``sensor_msgs/msg/Imu``) so profiles can select streams by mess
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import struct
@@ -53,9 +55,10 @@ def _flatten(obj: Any, prefix: str, out: dict[str, Any]) -> None:
     elif isinstance(obj, dict):
         for k, v in obj.items():
             _flatten(v, f"{prefix}.{k}" if prefix else str(k), out)
-    elif hasattr(obj, "__dict__"):
-        for k, v in vars(obj).items():
-            _flatten(v, f"{prefix}.{k}" if prefix else k, out)
+    elif hasattr(obj, "__slots__") or hasattr(obj, "__dict__"):  # decoded ROS 2 messages keep fields in slots
+        names = list(getattr(obj, "__slots__", ())) or list(vars(obj))
+        for k in names:
+            _flatten(getattr(obj, k, None), f"{prefix}.{k}" if prefix else k, out)
 
 
 class _Channel:
@@ -76,7 +79,8 @@ def _make_channel(channel, schema, ros2_factory, raw: RawLog, path: str) -> _Cha
         return _Channel(channel, schema, _json_decoder, "json")
     if enc == "cdr" and schema is not None and ros2_factory is not None:
         try:
-            dec = ros2_factory.decoder_for(enc, schema)
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                dec = ros2_factory.decoder_for(enc, schema)  # the msg parser prints its complaints: keep them quiet
         except Exception as exc:  # the ROS 2 msg parser raises many types on a bad definition
             _warn(
                 raw,

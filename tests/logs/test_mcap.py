@@ -1,0 +1,208 @@
+"""MCAP: heliid's JSON export round trip (bit-exact), ROS 2 CDR decoding and frames, damage recovery."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+from logs_synth import make_tables
+from ros2_defs import FLOAT64, IMU, ODOM, header
+
+from heliid.errors import DataLossWarning
+from heliid.logs import Flight, build_flight, export_mcap, read_flight, read_log, write_flight
+
+
+def assert_flights_equal(a: Flight, b: Flight) -> None:
+    assert list(a.tables) == list(b.tables)
+    for name in a.tables:
+        x, y = a.tables[name], b.tables[name]
+        assert list(x.columns) == list(y.columns), name
+        for c in x.columns:
+            assert x[c].dtype == y[c].dtype, (name, c)
+            assert x[c].to_numpy().tobytes() == y[c].to_numpy().tobytes(), (name, c)
+
+
+def test_export_reimport_is_bit_exact(tmp_path):
+    tables = make_tables()
+    tables["imu"].loc[5, "p"] = np.nan
+    tables["imu"].loc[6, "q"] = -np.inf
+    tables["imu"].loc[7, "r"] = 5e-324
+    flight = Flight(
+        tables,
+        {"vehicle": "heli", "params": {"mass": 8.2}},
+        [{"kind": "sweep", "t_start": 1.0, "t_end": 2.0, "axis": "delta_lat"}],
+        [],
+    )
+    write_flight(flight, tmp_path / "f")
+    path = export_mcap(tmp_path / "f", tmp_path / "f.mcap")
+    raw = read_log(path)
+    assert raw.format == "mcap" and raw.meta["writer"] == "heliid"
+    back = build_flight(path)
+    assert back.meta["profile"] == "heliid_mcap"
+    assert back.segments == flight.segments and back.meta["exported_flight_meta"]["vehicle"] == "heli"
+    assert_flights_equal(Flight({k: v for k, v in back.tables.items() if k != "uniform"}), flight)
+    # a full imported flight (with its uniform table) survives export + import unchanged
+    write_flight(back, tmp_path / "g")
+    again = build_flight(export_mcap(tmp_path / "g", tmp_path / "g.mcap"))
+    assert_flights_equal(again, read_flight(tmp_path / "g"))
+
+
+def test_exported_file_is_self_describing_json_schema(tmp_path):
+    from mcap.reader import make_reader
+
+    write_flight(Flight(make_tables()), tmp_path / "f")
+    path = export_mcap(tmp_path / "f", tmp_path / "f.mcap")
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        summary = r.get_summary()
+        enc = {s.encoding for s in summary.schemas.values()}
+        topics = {c.topic for c in summary.channels.values()}
+        meta = list(r.iter_metadata())
+        _, ch, msg = next(iter(r.iter_messages(topics=["/imu"])))
+    assert enc == {"jsonschema"} and "/imu" in topics and meta[0].name == "heliid.flight"
+    assert set(json.loads(msg.data)) == {"time", "p", "q", "r", "ax", "ay", "az"}
+    assert json.loads(ch.metadata["units"])["p"] == "rad/s"
+
+
+def _ros2_bag(path, n=400, with_bad=False):
+    from mcap_ros2.writer import Writer
+
+    rng = np.random.default_rng(0)
+    t0 = 1_700_000_000.0
+    truth = {
+        "t": t0 + np.arange(n) * 0.01,
+        "gyro": rng.standard_normal((n, 3)),
+        "acc": rng.standard_normal((n, 3)),
+        "pos": rng.standard_normal((n, 3)),
+        "vel": rng.standard_normal((n, 3)),
+    }
+    with open(path, "wb") as f:
+        w = Writer(f)
+        imu = w.register_msgdef("sensor_msgs/msg/Imu", IMU)
+        odom = w.register_msgdef("nav_msgs/msg/Odometry", ODOM)
+        fl = w.register_msgdef("std_msgs/msg/Float64", FLOAT64)
+        for i in range(n):
+            t = truth["t"][i]
+            ns = int(round(t * 1e9))
+            g, a = truth["gyro"][i], truth["acc"][i]
+            w.write_message(
+                "/imu/data",
+                imu,
+                {
+                    "header": header(t),
+                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                    "orientation_covariance": [0.0] * 9,
+                    "angular_velocity": dict(zip("xyz", g)),
+                    "angular_velocity_covariance": [0.0] * 9,
+                    "linear_acceleration": dict(zip("xyz", a)),
+                    "linear_acceleration_covariance": [0.0] * 9,
+                },
+                log_time=ns,
+            )
+            if i % 10 == 0:
+                p, v = truth["pos"][i], truth["vel"][i]
+                w.write_message(
+                    "/odom",
+                    odom,
+                    {
+                        "header": header(t),
+                        "child_frame_id": "base_link",
+                        "pose": {
+                            "pose": {
+                                "position": dict(zip("xyz", p)),
+                                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                            },
+                            "covariance": [0.0] * 36,
+                        },
+                        "twist": {
+                            "twist": {"linear": dict(zip("xyz", v)), "angular": {"x": 0.0, "y": 0.0, "z": 0.0}},
+                            "covariance": [0.0] * 36,
+                        },
+                    },
+                    log_time=ns,
+                )
+            w.write_message("/battery", fl, {"data": 12.0 - i * 1e-3}, log_time=ns)
+        w.finish()
+    return truth
+
+
+def test_ros2_imu_and_odometry_are_mapped_to_frd_ned(tmp_path):
+    truth = _ros2_bag(tmp_path / "bag.mcap")
+    flight = build_flight(tmp_path / "bag.mcap")
+    assert flight.meta["profile"] == "ros2" and flight.meta["time_origin_s"] == pytest.approx(truth["t"][0])
+    imu, gps, vel = flight.tables["imu"], flight.tables["gps"], flight.tables["velocity"]
+    g, a = truth["gyro"], truth["acc"]
+    assert (
+        np.array_equal(imu["p"], g[:, 0]) and np.array_equal(imu["q"], -g[:, 1]) and np.array_equal(imu["r"], -g[:, 2])
+    )
+    assert np.array_equal(imu["az"], -a[:, 2])
+    p, v = truth["pos"][::10], truth["vel"][::10]
+    assert np.array_equal(gps["pos_n"], p[:, 1]) and np.array_equal(gps["pos_e"], p[:, 0])
+    assert np.array_equal(gps["pos_d"], -p[:, 2]) and np.array_equal(vel["v"], -v[:, 1])
+    assert np.allclose(imu["time"], truth["t"] - truth["t"][0], atol=1e-6)  # header stamps, shifted to 0
+    raw = read_log(tmp_path / "bag.mcap")
+    assert raw.meta["stream_types"]["battery"] == "std_msgs/msg/Float64" and "data" in raw.streams["battery"]
+
+
+def _message_count(raw):
+    return sum(len(df) for df in raw.streams.values())
+
+
+def test_truncated_mcap_keeps_what_precedes_the_cut(tmp_path):
+    _ros2_bag(tmp_path / "bag.mcap", n=3000)
+    data = (tmp_path / "bag.mcap").read_bytes()
+    whole = _message_count(read_log(tmp_path / "bag.mcap"))
+    (tmp_path / "cut.mcap").write_bytes(data[: int(len(data) * 0.7)])
+    with pytest.warns(DataLossWarning, match=r"byte \d+: file ends inside a record \(truncated\)"):
+        raw = read_log(tmp_path / "cut.mcap")
+    assert 0.3 * whole < _message_count(raw) < whole
+
+
+def test_damaged_chunk_costs_only_that_chunk(tmp_path):
+    from mcap.writer import Writer
+
+    with open(tmp_path / "j.mcap", "wb") as f:
+        w = Writer(f, chunk_size=2000)
+        w.start()
+        sid = w.register_schema("s", "jsonschema", b"{}")
+        cid = w.register_channel("/x", "json", sid)
+        for i in range(2000):
+            w.add_message(
+                cid, log_time=i * 1000, publish_time=i * 1000, data=json.dumps({"time": i * 1e-6, "v": i}).encode()
+            )
+        w.finish()
+    data = bytearray((tmp_path / "j.mcap").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (tmp_path / "k.mcap").write_bytes(bytes(data))
+    with pytest.warns(DataLossWarning, match=r"bytes \d+-\d+: damaged chunk skipped"):
+        raw = read_log(tmp_path / "k.mcap")
+    v = raw.streams["x"]["v"].to_numpy()
+    assert 1500 < len(v) < 2000 and np.all(np.diff(v) > 0)
+    assert v[0] == 0 and v[-1] == 1999  # chunks after the damaged one are still read
+
+
+def test_bad_schema_channel_is_skipped_with_a_warning(tmp_path):
+    from mcap.writer import Writer
+
+    with open(tmp_path / "b.mcap", "wb") as f:
+        w = Writer(f)
+        w.start()
+        good = w.register_schema("std_msgs/msg/Float64", "ros2msg", b"float64 data")
+        bad = w.register_schema("x/msg/Bad", "ros2msg", b"THIS IS }{ NOT A MSG")
+        cg = w.register_channel("/good", "cdr", good)
+        cb = w.register_channel("/bad", "cdr", bad)
+        from mcap_ros2._cdr import CdrWriter  # noqa: F401  (CDR is checked by the real-file test too)
+
+        for i in range(10):
+            payload = b"\x00\x01\x00\x00" + np.float64(i).tobytes()
+            w.add_message(cg, log_time=i, publish_time=i, data=payload)
+            w.add_message(cb, log_time=i, publish_time=i, data=b"\x00\x01\x00\x00junk")
+        w.finish()
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        raw = read_log(tmp_path / "b.mcap")
+    msgs = [str(r.message) for r in rec]
+    assert any("channel '/bad'" in m and "cannot be parsed" in m for m in msgs)
+    assert raw.streams["good"]["data"].tolist() == list(map(float, range(10))) and "bad" not in raw.streams
