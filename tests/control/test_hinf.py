@@ -1,0 +1,145 @@
+"""H-infinity state feedback: closed forms, SLICOT cross-check, guarantees, infeasibility and errors."""
+
+import numpy as np
+import pytest
+
+from heliid.control.crosscheck import slicot_gamma, slicot_gamma_extrapolated
+from heliid.control.hinf import game_riccati, hinf_state_feedback, paper_gamma
+from heliid.control.norms import hinf_norm
+from heliid.errors import SynthesisError
+
+
+def scalar(a, b, c, d, e):
+    return [[a]], [[b]], [[e]], [[c], [0.0]], [[0.0], [d]]
+
+
+def scalar_gamma_star(a, b, c, d, e):  # PRACTICE.md closed form
+    return abs(e) / np.sqrt(b**2 / d**2 + a**2 / c**2) if a < 0 else abs(e) * d / abs(b)
+
+
+def random_stabilizable(rng, n, m, nw, unstable=True):
+    A = rng.standard_normal((n, n)) * (1.0 if unstable else 0.5)
+    if not unstable:
+        A -= (np.max(np.linalg.eigvals(A).real) + 0.2) * np.eye(n)
+    B = rng.standard_normal((n, m))  # generic B: (A, B) controllable with probability one
+    E = rng.standard_normal((n, nw))
+    C = np.vstack([rng.standard_normal((n, n)), np.zeros((m, n))])
+    D = np.vstack([np.zeros((n, m)), np.diag(rng.uniform(0.5, 2.0, m))])
+    return A, B, E, C, D
+
+
+@pytest.mark.parametrize("a,b,c,d,e", [(-1, 2, 1, 0.5, 1), (-3, 0.1, 2, 1, 0.7), (-0.01, 5, 3, 0.2, -2),
+                                       (0.0, 1, 1, 1, 1), (1.5, 2, 1, 0.5, 1), (4, -0.3, 0.1, 2, 3)])
+def test_scalar_closed_form(a, b, c, d, e):
+    r = hinf_state_feedback(*scalar(a, b, c, d, e))
+    assert r.gamma_opt == pytest.approx(scalar_gamma_star(a, b, c, d, e), rel=2e-8)
+    assert r.gamma == pytest.approx(1.2 * r.gamma_opt)
+    assert r.closed_loop_hinf_norm < r.gamma
+    # F from eq. 23 solves eq. 24: residual check independent of the Schur route
+    A, B, E, C, D = (np.asarray(M, float) for M in scalar(a, b, c, d, e))
+    P = r.P
+    res = P @ A + A.T @ P + C.T @ C + P @ E @ E.T @ P / r.gamma**2 - (P @ B + C.T @ D) @ np.linalg.inv(
+        D.T @ D) @ (D.T @ C + B.T @ P)
+    assert abs(res[0, 0]) < 1e-9 * max(1.0, P[0, 0])
+
+
+@pytest.mark.parametrize("n", [2, 3, 5, 8, 12, 20])
+def test_random_guarantees_and_infeasibility(n):
+    rng = np.random.default_rng(1000 + n)
+    A, B, E, C, D = random_stabilizable(rng, n, 2 + n % 2, 2, unstable=n % 3 != 0)
+    r = hinf_state_feedback(A, B, E, C, D, margin=1.1)
+    assert np.max(r.closed_loop_poles.real) < 0
+    assert np.min(np.linalg.eigvalsh(r.P)) > -1e-9 * np.linalg.norm(r.P)
+    assert r.closed_loop_hinf_norm < r.gamma
+    # no static gain beats gamma_opt: the designed loop's norm is at least gamma_opt
+    assert r.closed_loop_hinf_norm >= r.gamma_opt * (1 - 1e-8)
+    # just above gamma_opt the design still works and its norm is squeezed between the two
+    near = hinf_state_feedback(A, B, E, C, D, gamma=1.001 * r.gamma_opt)
+    assert r.gamma_opt * (1 - 1e-8) <= near.closed_loop_hinf_norm < near.gamma
+    with pytest.raises(SynthesisError, match="infeasible"):
+        hinf_state_feedback(A, B, E, C, D, gamma=0.99 * r.gamma_opt)
+    assert game_riccati(A, B, E, C, D, 0.99 * r.gamma_opt)[2] is not None
+
+
+def test_large_gamma_is_lqr():
+    import control
+
+    rng = np.random.default_rng(5)
+    A, B, E, C, D = random_stabilizable(rng, 6, 2, 3)
+    r = hinf_state_feedback(A, B, E, C, D, gamma=1e7)
+    K = control.lqr(A, B, C.T @ C, D.T @ D, C.T @ D)[0]
+    np.testing.assert_allclose(r.F, -K, rtol=1e-6, atol=1e-8)
+
+
+def test_python_control_hinfsyn_converges_to_gamma_opt():
+    import control
+
+    from heliid.control.crosscheck import regularized_plant
+
+    A, B, E, C, D = (np.asarray(M, float) for M in scalar(-1.0, 2.0, 1.0, 0.5, 1.0))
+    rng = np.random.default_rng(2)
+    A, B, E, C, D = random_stabilizable(rng, 2, 1, 1)
+    g_opt = hinf_state_feedback(A, B, E, C, D).gamma_opt
+    gaps = []
+    for eps in (1e-2, 1e-3, 1e-4):
+        Bp, Cp, Dp = regularized_plant(A, B, E, C, D, eps)
+        _, _, gam, _ = control.hinfsyn(control.ss(A, Bp, Cp, Dp), 2, 1)
+        gaps.append(gam / g_opt - 1)
+    assert all(g > -1e-6 for g in gaps)  # output feedback cannot beat full state feedback
+    assert gaps[0] > gaps[1] > gaps[2]  # and converges to it as eps -> 0
+    assert gaps[2] < 1e-3
+
+
+@pytest.mark.parametrize("n", [2, 4])
+def test_slicot_extrapolated_reference(n):
+    rng = np.random.default_rng(40 + n)
+    A, B, E, C, D = random_stabilizable(rng, n, 2, 2)
+    ours = hinf_state_feedback(A, B, E, C, D).gamma_opt
+    ref, per_eps = slicot_gamma_extrapolated(A, B, E, C, D)
+    assert ours == pytest.approx(ref, rel=1e-6)
+    assert all(v > ours for v in per_eps)
+
+
+def test_slicot_reference_on_scalar_closed_form():
+    args = scalar(0.5, 2.0, 1.0, 0.5, 1.0)
+    A, B, E, C, D = (np.asarray(M, float) for M in args)
+    assert slicot_gamma(A, B, E, C, D, 1e-5, 10.0) == pytest.approx(scalar_gamma_star(0.5, 2, 1, .5, 1), rel=1e-4)
+
+
+def test_errors_are_one_line_and_specific():
+    with pytest.raises(SynthesisError, match="D'D is singular"):
+        hinf_state_feedback([[1.0]], [[1.0]], [[1.0]], [[1.0]], [[0.0]])
+    with pytest.raises(SynthesisError, match="rank 1 < 2"):
+        hinf_state_feedback(-np.eye(2), np.eye(2), np.ones((2, 1)), np.vstack([np.eye(2), np.zeros((2, 2))]),
+                            np.vstack([np.zeros((2, 2)), [[1.0, 1.0], [1.0, 1.0]]]))
+    # second state unstable and untouched by u
+    with pytest.raises(SynthesisError, match="not stabilizable"):
+        hinf_state_feedback(np.diag([-1.0, 2.0]), [[1.0], [0.0]], [[1.0], [1.0]],
+                            np.vstack([np.eye(2), [[0.0, 0.0]]]), [[0.0], [0.0], [1.0]])
+    # an undamped oscillator whose states are not weighted: imaginary-axis eigenvalue of the Hamiltonian
+    A = np.array([[0.0, 1.0], [-4.0, 0.0]])
+    with pytest.raises(SynthesisError, match="imaginary axis") as info:
+        hinf_state_feedback(A, [[0.0], [1.0]], [[0.0], [1.0]], np.zeros((1, 2)), [[1.0]])
+    assert "\n" not in str(info.value)
+    with pytest.raises(SynthesisError, match="margin"):
+        hinf_state_feedback(*scalar(-1, 1, 1, 1, 1), margin=1.0)
+
+
+def test_paper_gamma_rule_is_hankel_norm_of_lqr_loop():
+    import control
+
+    rng = np.random.default_rng(9)
+    A, B, E, C, D = random_stabilizable(rng, 4, 2, 2)
+    K = control.lqr(A, B, C.T @ C, D.T @ D, C.T @ D)[0]
+    cl = control.ss(A - B @ K, E, C - D @ K, 0)
+    hankel = np.max(control.hsvd(cl))
+    assert paper_gamma(A, B, E, C, D) == pytest.approx(hankel, rel=1e-8)
+    assert paper_gamma(A, B, E, C, D) <= hinf_norm(cl.A, cl.B, cl.C, cl.D)
+    r = hinf_state_feedback(A, B, E, C, D)
+    assert r.gamma_paper == pytest.approx(hankel, rel=1e-8)
+    if r.gamma_paper > r.gamma_opt:
+        p = hinf_state_feedback(A, B, E, C, D, gamma_rule="paper")
+        assert p.gamma == pytest.approx(r.gamma_paper) and p.closed_loop_hinf_norm < p.gamma
+    else:
+        with pytest.raises(SynthesisError, match="below gamma_opt"):
+            hinf_state_feedback(A, B, E, C, D, gamma_rule="paper")
