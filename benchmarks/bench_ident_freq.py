@@ -1,0 +1,216 @@
+"""Frequency-domain identification: accuracy on simulator sweeps and speed against a plain scipy baseline.
+
+Run: ``python benchmarks/bench_ident_freq.py`` (prints every figure; nothing is asserted).
+
+Accuracy (issue 4): simulator flights of all four axes (Tischler sweeps, BaselineStabilizer engaged, the
+simulator's default sensor noise, light Dryden turbulence), paper9 identified with a *perturbed* physical
+prior (k_beta, Lock number, k_lat, k_lon off by 10-40 %). Truth = ``linearize(params, trim).reduce("paper9")``
+of the simulated helicopter; FRF truth = the full 23-state linearization (servos included).
+Speed: FRFs (5 windows, 4 inputs x 9 outputs, 20 min at 200 Hz) and the 9-state fit with CR statistics,
+each against a straightforward scipy.signal.csd + scipy.optimize.least_squares baseline run here.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+from scipy import optimize, signal
+
+from heliid.ident.fit import fit_statespace, select_pairs
+from heliid.ident.freq import identify_freq
+from heliid.ident.frf import compute_frfs
+from heliid.ident.stats import fit_statistics
+from heliid.ident.structures import paper9
+
+INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
+OUTPUTS9 = ["phi", "theta", "psi", "p", "q", "r", "ax", "ay", "az"]
+
+
+def simulator_flights():
+    from heliid.model import HelicopterParams, linearize, trim
+    from heliid.sim import simulate
+    from heliid.sim import wind as W
+    from heliid.sim.manoeuvres import tischler_sweep
+
+    params = HelicopterParams.paper()
+    man = tischler_sweep(axis="all", f_min_hz=0.08, f_max_hz=6.0, duration_s=110.0)
+    flights = []
+    for seed in (1, 2):
+        try:
+            wind = W.dryden(w20_m_s=1.5, height_m=5.0, duration_s=man.duration_s + 1.0, seed=seed)  # light
+        except Exception as exc:  # noqa: BLE001 - report and fly in still air
+            print(f"  (no Dryden wind: {exc}; still air)")
+            wind = None
+        res = simulate(params, man, wind=wind, seed=seed, dt=1e-3)
+        if res.failed:
+            raise RuntimeError(f"simulated flight failed: {res.failure}")
+        flights.append(res.to_flight())
+    tp = trim(params, height=5.0)
+    lin = linearize(params, tp)
+    return params, flights, lin
+
+
+def accuracy():
+    from heliid.model import linearize, trim
+
+    print("== accuracy: paper9 from simulator sweeps (stabilizer on, sensor noise, light turbulence)")
+    t0 = time.perf_counter()
+    params, flights, lin = simulator_flights()
+    print(f"  simulated 2 flights in {time.perf_counter() - t0:.1f} s")
+    r9 = lin.reduce("paper9")
+    truth_s = paper9(linear=r9, params=params)
+    truth = {q.name: q.value for q in truth_s.params}
+    prior = params.replace(k_beta=params.k_beta * 1.4, lock_number=params.lock_number * 1.25,
+                           k_lat=params.k_lat * 0.85, k_lon=params.k_lon * 1.1)
+    prior_lin = linearize(prior, trim(prior, height=5.0)).reduce("paper9")
+    t0 = time.perf_counter()
+    res = identify_freq(flights, "paper9", params=prior, linear=prior_lin, truth=truth)
+    print(f"  identify_freq: {time.perf_counter() - t0:.1f} s, J_ave = {res.fit.J_ave:.1f} (target <= 50)")
+    for k, v in res.fit.cost.items():
+        print(f"    J {k:16s} {v:7.1f}")
+    print("  parameter      value       truth    err %    CR %    I %   |err|/CR")
+    n_in2, n_tot, n_cr10, n_cr10_ok = 0, 0, 0, 0
+    for row in res.model.parameters:
+        if not row["free"] or row["name"].startswith("tau_"):
+            continue
+        v, tv, cr = row["value"], row["truth"], row["cr"]
+        err = 100 * (v - tv) / abs(tv)
+        ratio = abs(v - tv) / cr if cr else np.inf
+        n_tot += 1
+        n_in2 += ratio <= 2
+        if row["cr_percent"] < 10:
+            n_cr10 += 1
+            n_cr10_ok += abs(err) <= 5
+        print(f"  {row['name']:9s} {v:11.4g} {tv:11.4g} {err:8.2f} {row['cr_percent']:7.2f} "
+              f"{row['insensitivity_percent']:6.2f} {ratio:8.2f}")
+    for row in res.model.parameters:
+        if row["name"].startswith("tau_") and row["free"]:
+            print(f"  {row['name']:9s} {row['value']:.4f} s (equivalent delay; no linearize() truth)")
+    print(f"  CR < 10 % and within 5 % of truth: {n_cr10_ok}/{n_cr10} (target: all)")
+    print(f"  truth within 2 CR: {n_in2}/{n_tot} = {100 * n_in2 / max(n_tot, 1):.0f} % (target >= 90 %)")
+    # FRF match against the full linearization (servos, gyro loop, translation): |dB| and |deg| where coh >= 0.8
+    sys_full = lin
+    w = res.frf.freq_rad_s
+    T_id = res.fit.response(w)
+    outs = res.frf.outputs
+    Af, Bf = sys_full.A, sys_full.B
+    Cf = np.zeros((len(outs), Af.shape[0]))
+    for j, o in enumerate(outs):
+        Cf[j, sys_full.states.index(o)] = 1.0
+    X = np.linalg.solve(1j * w[:, None, None] * np.eye(Af.shape[0])[None] - Af[None],
+                        np.broadcast_to(Bf, (len(w),) + Bf.shape).astype(complex))
+    T_true = Cf[None] @ X
+    print("  FRF match, identified vs full linearization, where coherence >= 0.8:")
+    worst_db, worst_deg = 0.0, 0.0
+    for p in res.fit.pairs:
+        j, i = res.frf.index(p.output, p.input)
+        m = res.frf.coherence[:, j, i] >= 0.8
+        if not np.any(m):
+            continue
+        L = np.log(T_id[m, j, i] / T_true[m, j, i])
+        ddb, ddeg = float(np.max(np.abs(L.real)) * 8.686), float(np.max(np.abs(np.degrees(L.imag))))
+        worst_db, worst_deg = max(worst_db, ddb), max(worst_deg, ddeg)
+        print(f"    {p.name:16s} max |dB| {ddb:5.2f}  max |deg| {ddeg:6.2f}")
+    print(f"  worst: {worst_db:.2f} dB, {worst_deg:.2f} deg (target <= 1 dB, <= 5 deg)")
+    print("  physical parameters (identified, 1 sigma) vs simulated helicopter:")
+    phys_truth = {"k_beta_from_L_b": params.k_beta, "k_beta_from_M_a": params.k_beta,
+                  "lock_number": params.lock_number, "k_lat": params.k_lat, "k_lon": params.k_lon,
+                  "gyro_Ka": params.gyro_Ka, "gyro_kp_over_ki": params.gyro_kp / params.gyro_ki}
+    for k, v in res.physical.items():
+        print(f"    {k:16s} {v['value']:10.4g} +- {v['sigma']:8.3g}   truth {phys_truth.get(k, float('nan')):10.4g}")
+    return res
+
+
+def _speed_data(minutes=20.0, fs=200.0, seed=0):
+    rng = np.random.default_rng(seed)
+    n = int(minutes * 60 * fs)
+    dt = 1 / fs
+    t = np.arange(n) * dt
+    u = signal.lfilter([1.0], [1, -0.95], rng.standard_normal((n, 4)), axis=0)
+    ys = []
+    for k in range(9):
+        b, a = signal.butter(2, (1 + k) / (fs / 2))
+        ys.append(signal.lfilter(b, a, u @ rng.standard_normal(4)) + 0.1 * rng.standard_normal(n))
+    cols = {"time": t, **{nm: u[:, k] for k, nm in enumerate(INPUTS)}, **{nm: y for nm, y in zip(OUTPUTS9, ys)}}
+    return pd.DataFrame(cols)
+
+
+def speed():
+    print("== speed (shared 2-core machine: timings pessimistic)")
+    df = _speed_data()
+    t0 = time.perf_counter()
+    frf = compute_frfs(df, INPUTS, OUTPUTS9, w_max_rad_s=40.0, n_windows=5, n_freq=120)
+    t_ours = time.perf_counter() - t0
+    # baseline: scipy.signal.csd per pair and window length (FFT bins), solve Gxx^-1 Gxy per bin
+    fs = 200.0
+    x = df[INPUTS + OUTPUTS9].to_numpy()
+    t0 = time.perf_counter()
+    for T_w in frf.meta["windows_s"]:
+        L = int(T_w * fs)
+        kw = dict(fs=fs, window="hann", nperseg=L, noverlap=int(0.8 * L))
+        G = {}
+        for a in range(4):
+            for b in range(13):
+                G[a, b] = signal.csd(x[:, a], x[:, b], **kw)[1]
+        nf = len(G[0, 0])
+        Gxx = np.array([[G[a, b] if b < 4 else None for b in range(4)] for a in range(4)]).transpose(2, 0, 1)
+        Gxy = np.array([[G[a, 4 + j] for j in range(9)] for a in range(4)]).transpose(2, 0, 1)
+        np.linalg.solve(Gxx.astype(complex), Gxy)
+        assert nf > 0
+    t_base = time.perf_counter() - t0
+    print(f"  FRFs 5 windows x 4 inputs x 9 outputs, 20 min at 200 Hz: {t_ours:.2f} s (target < 2 s); "
+          f"scipy.signal.csd baseline {t_base:.2f} s; ratio {t_base / t_ours:.1f}x")
+
+    # fit speed: paper9 on an exact FRF of a perturbed model (all 16 default-free parameters)
+    truth = paper9()
+    w = np.geomspace(0.3, 40, 120)
+    rows = [truth.outputs.index(o) for o in ("p", "q", "r")]
+    T = truth.frequency_response(w, outputs=rows)
+    from heliid.ident.frf import FRF
+
+    rng = np.random.default_rng(3)
+    noisy = T * np.exp(0.02 * (rng.standard_normal(T.shape) + 1j * rng.standard_normal(T.shape)))
+    frf9 = FRF(w, noisy, np.full(T.shape, 0.95), np.full(T.shape, 0.02), truth.inputs, ["p", "q", "r"])
+    start = truth.with_values({n: v * 1.2 for n, v in zip(truth.free_names, truth.free_vector())})
+    pairs = select_pairs(frf9, None)
+    t0 = time.perf_counter()
+    fit = fit_statespace(frf9, start, pairs)
+    fit_statistics(fit)
+    t_fit = time.perf_counter() - t0
+    # baseline: the same cost, model FRFs by a python loop over frequencies, scipy default options
+    names = start.free_names
+    t0 = time.perf_counter()
+
+    def resid(th):
+        vals = start.values_with(th)
+        M, F, G, H0, _ = start.matrices(vals)
+        tau = start.delays(vals)
+        act = start.actuator_response(w)
+        out = []
+        for p in pairs:
+            j, i = frf9.index(p.output, p.input)
+            r = start.outputs.index(p.output)
+            for k in np.flatnonzero(p.mask):
+                Tm = (H0 @ np.linalg.solve(1j * w[k] * M - F, G))[r, i] * np.exp(-1j * w[k] * tau[i]) * act[k, i]
+                e = np.log(frf9.response[k, j, i] / Tm)
+                out += [8.686 * e.real, 0.1321 * np.degrees(e.imag)]
+        return np.array(out)
+
+    sol = optimize.least_squares(resid, start.free_vector(), max_nfev=200)
+    Jb = sol.jac
+    np.linalg.pinv(Jb.T @ Jb)
+    t_fit_base = time.perf_counter() - t0
+    print(f"  paper9 fit ({len(names)} free, {len(pairs)} pairs) + CR statistics: {t_fit:.2f} s (target < 20 s); "
+          f"loop-over-frequency scipy baseline {t_fit_base:.2f} s (nfev {sol.nfev}); ratio {t_fit_base / t_fit:.1f}x")
+
+
+if __name__ == "__main__":
+    speed()
+    try:
+        accuracy()
+    except Exception as exc:  # noqa: BLE001
+        print(f"accuracy benchmark on the simulator failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        raise
