@@ -158,7 +158,9 @@ def _classify(lam: complex, share: dict[str, float]) -> str:
     g = {k: sum(share.get(n, 0.0) for n in v) for k, v in _GROUPS.items()}
     top = max(g, key=g.get)
     if abs(lam) < 1e-7:
-        return {"position": "position (integrator)", "yaw": "heading (integrator)"}.get(top, f"{top} (integrator)")
+        return {"position": "position (integrator)", "yaw": "heading (integrator)"}.get(top, f"{top} (neutral)")
+    if top == "position" and share.get("pos_d", 0.0) >= share.get("pos_n", 0.0) + share.get("pos_e", 0.0):
+        return "heave / height (ground-effect stiffness)"
     if top == "servo":
         return "servo"
     if top == "flapping":
