@@ -81,8 +81,12 @@ class SimResult:
             out["max_deviation_m"] = float(np.max(np.linalg.norm(dev, axis=1)))
             out["max_horizontal_deviation_m"] = float(np.max(np.linalg.norm(dev[:, :2], axis=1)))
             out["max_vertical_deviation_m"] = float(np.max(np.abs(dev[:, 2])))
-        for a in ("phi", "theta"):
-            out[f"rms_{a}_deg"] = float(np.degrees(np.sqrt(np.mean(tr[a].to_numpy() ** 2)))) if len(tr) else math.nan
+        for a in ("phi", "theta", "psi"):
+            if len(tr):
+                x = np.unwrap(tr[a].to_numpy()) if a == "psi" else tr[a].to_numpy()
+                out[f"rms_{a}_deg"] = float(np.degrees(np.std(x)))  # about the flight's mean attitude
+            else:
+                out[f"rms_{a}_deg"] = math.nan
         act = self.tables["actuators"]
         lo, hi = np.asarray(self.meta["u_min"]), np.asarray(self.meta["u_max"])
         if len(act):

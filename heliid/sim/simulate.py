@@ -36,13 +36,13 @@ def actuator_limits(params) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def _ground_state(params, ref0: np.ndarray, u0: np.ndarray) -> np.ndarray:
-    """At rest on the skids at the reference's first point, servos at u0 (rotor turning)."""
+def _ground_state(params, ref0: np.ndarray, trim_point) -> np.ndarray:
+    """At rest on the skids at the reference's first point, level; rotor, gyro and servos as at hover trim."""
     x = np.zeros(23)
     x[0], x[1] = ref0[0], ref0[1]
     x[2] = -params.skid_height
     x[8] = ref0[9]
-    x[15:19] = u0
+    x[12:23] = trim_point.x[12:23]
     return x
 
 
@@ -62,13 +62,15 @@ def _prepare(params=None, manoeuvre: Manoeuvre | str = "hover", wind: WindField 
         raise ParameterError(f"seed must be a non-negative integer, got {seed!r}", where="simulate")
     ref0 = man.reference[0]
     wind0 = wind.values[0] if wind is not None else np.zeros(3)
-    # the design hover point: the highest point of the reference (the hover of a take-off profile)
+    # the design hover point: the highest point of the reference (the hover of a take-off profile);
+    # a trim is needed only for the default stabilizer and the default initial state
     i_hover = int(np.argmin(man.reference[:, 2]))
     hover_height = float(-man.reference[i_hover, 2])
-    trim_point = trim(params, height=hover_height, psi=0.0, wind_ned=tuple(wind0))
+    need_trim = controller is None or initial is None
+    trim_point = trim(params, height=hover_height, psi=0.0, wind_ned=tuple(wind0)) if need_trim else None
     if initial is None:
         if man.start == "ground":
-            x0 = _ground_state(params, ref0, trim_point.u)
+            x0 = _ground_state(params, ref0, trim_point)
         else:
             tp0 = trim(params, height=float(-ref0[2]), psi=float(ref0[9]), wind_ned=tuple(wind0))
             x0 = tp0.x.copy()
@@ -99,7 +101,7 @@ def _prepare(params=None, manoeuvre: Manoeuvre | str = "hover", wind: WindField 
         "manoeuvre": man.to_dict(), "wind": wind.to_dict() if wind is not None else None,
         "controller": describe() if describe else {"name": controller.name, "rate_hz": controller.rate_hz},
         "sensors": sensors.to_dict(), "limits": limits.to_dict(), "u_min": u_min.tolist(), "u_max": u_max.tolist(),
-        "integrator": "RK4, fixed step", "trim": trim_point.to_dict(),
+        "integrator": "RK4, fixed step", "trim": trim_point.to_dict() if trim_point is not None else None,
     }
     segs = [dict(s) for s in man.segments] + ([dict(s) for s in wind.segments] if wind is not None else [])
     segs = [{**s, "t_end": min(s["t_end"], duration)} for s in segs if s["t_start"] < duration]

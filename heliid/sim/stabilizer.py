@@ -38,7 +38,10 @@ O_AD = O_K + 4 * (N_X + N_Z)  # observer Ad (11 x 11)
 O_BD = O_AD + N_U * N_U       # observer Bd (11 x 16): [x_m (12), du (4)]
 O_H = O_BD + N_U * (N_M + 4)  # controller period (s)
 O_ZMAX = O_H + 1              # integrator clamps (4)
-N_PARAMS = O_ZMAX + N_Z
+O_SKID = O_ZMAX + N_Z         # skid height (m): reference at or below it = on the ground
+O_GCOL = O_SKID + 1           # collective reduction on the ground (rad) and its time constant (s)
+N_PARAMS = O_GCOL + 2
+S_GCOL = N_Z + N_U            # controller-state index of the current ground collective reduction
 
 #: Bryson's-rule sizes: the deviation that costs as much as one unit (state order of STATE_NAMES)
 DEFAULT_STATE_SIZE = {"pos_n": 0.3, "pos_e": 0.3, "pos_d": 0.2, "u": 0.5, "v": 0.5, "w": 0.5,
@@ -74,18 +77,29 @@ def lqr_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - compiled
         dx[N_M + j] = state[N_Z + j]
     for j in range(N_Z):
         dx[N_X + j] = state[j]
+    # on the ground (reference at or below the skid height): collective eased down by O_GCOL, so the
+    # helicopter stays on the skids before take-off and settles after landing; integrators frozen
+    h = prm[O_H]
+    on_ground = -ref[2] <= prm[O_SKID] + 0.005
+    target = prm[O_GCOL] if on_ground else 0.0
+    state[S_GCOL] += (target - state[S_GCOL]) * min(h / prm[O_GCOL + 1], 1.0)
     du = np.empty(4)
     for i in range(4):
         acc = 0.0
         for j in range(nxz):
             acc += prm[O_K + i * nxz + j] * dx[j]
         du[i] = -acc
+    du[3] -= state[S_GCOL]
+    for i in range(4):
         u_out[i] = prm[O_UT + i] + du[i]
-    # integrators (Euler at the controller period), clamped
-    h = prm[O_H]
+    # integrators (Euler at the controller period), clamped; bled off on the ground (standing on the
+    # skids, position and height errors cannot be corrected)
     zin = (dx[0], dx[1], dx[2], dx[8])
     for j in range(N_Z):
-        z = state[j] + h * zin[j]
+        if on_ground:
+            z = state[j] * (1.0 - h / 0.5)
+        else:
+            z = state[j] + h * zin[j]
         zmax = prm[O_ZMAX + j]
         state[j] = min(max(z, -zmax), zmax)
     # reduced-order observer of the unmeasured states
@@ -112,12 +126,15 @@ class BaselineStabilizer(Controller):
     params, trim_point : the helicopter and the hover trim to design at (psi is taken as 0).
     rate_hz : controller rate (the simulator holds the output between calls).
     state_size, integral_size, input_size : Bryson weights (see module constants).
+    ground_collective_drop : collective reduction (rad of servo input) eased in with a 1 s time constant
+        while the reference is on the ground (take-off wait, after landing).
     """
 
     step_fn = lqr_step
 
     def __init__(self, params, trim_point=None, rate_hz: float = 200.0, state_size: dict | None = None,
-                 integral_size=DEFAULT_INTEGRAL_SIZE, input_size=DEFAULT_INPUT_SIZE):
+                 integral_size=DEFAULT_INTEGRAL_SIZE, input_size=DEFAULT_INPUT_SIZE,
+                 ground_collective_drop: float = 0.01):
         from heliid.model import STATE_NAMES, trim
         from heliid.model.linearize import linearize
 
@@ -180,14 +197,19 @@ class BaselineStabilizer(Controller):
         # clamp each integrator where its feedback alone could move the inputs by ~ their full size
         kz = np.abs(K[:, N_X:]).max(axis=0)
         prm[O_ZMAX:O_ZMAX + N_Z] = np.where(kz > 0, 0.5 * np.max(input_size) / np.maximum(kz, 1e-12), 1e3)
+        prm[O_SKID] = params.skid_height
+        prm[O_GCOL] = ground_collective_drop
+        prm[O_GCOL + 1] = 1.0
+        self._ground_drop = ground_collective_drop
         self._params = prm
         self.K = K
         self.closed_loop_poles = cl
         self.log_channels = ["int_pos_x", "int_pos_y", "int_pos_d", "int_psi",
-                             *[f"{STATE_NAMES[i]}_est" for i in iu]]
+                             *[f"{STATE_NAMES[i]}_est" for i in iu], "ground_collective_drop"]
 
     def initial_state(self, trim) -> np.ndarray:
-        return np.zeros(N_Z + N_U)
+        x = np.zeros(N_Z + N_U + 1)
+        return x
 
     def params_vector(self) -> np.ndarray:
         return self._params.copy()

@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.linalg import expm, solve_discrete_lyapunov
 
 from heliid.errors import ParameterError
@@ -195,18 +196,37 @@ def _discretize(A, B, q: float, dt: float):
     return Phi, 0.5 * (Qd + Qd.T)
 
 
+@njit(cache=True)
+def _recursion(Phi, e, C, x0):  # pragma: no cover - compiled
+    """y_k = C x_k, x_{k+1} = Phi x_k + e_k."""
+    n, m = e.shape
+    x = x0.copy()
+    xn = np.empty(m)
+    out = np.empty(n)
+    for k in range(n):
+        acc = 0.0
+        for j in range(m):
+            acc += C[j] * x[j]
+        out[k] = acc
+        for i in range(m):
+            acc = e[k, i]
+            for j in range(m):
+                acc += Phi[i, j] * x[j]
+            xn[i] = acc
+        for i in range(m):
+            x[i] = xn[i]
+    return out
+
+
 def _filtered(rng, A, B, C, dt: float, n: int) -> np.ndarray:
     # unit one-sided PSD per rad/s <=> two-sided 1/2 per rad/s <=> autocorrelation pi delta(tau)
     Phi, Qd = _discretize(A, B, math.pi, dt)
-    Lq = np.linalg.cholesky(Qd + 1e-300 * np.eye(A.shape[0])) if Qd.shape[0] > 1 else np.sqrt(Qd)
-    P = solve_discrete_lyapunov(Phi, Qd)
-    x = np.linalg.cholesky(P + 1e-18 * np.eye(P.shape[0])) @ rng.standard_normal(A.shape[0])
-    e = rng.standard_normal((n, A.shape[0])) @ Lq.T
-    out = np.empty(n)
-    for i in range(n):
-        out[i] = (C @ x)[0]
-        x = Phi @ x + e[i]
-    return out
+    m = A.shape[0]
+    Lq = np.linalg.cholesky(Qd + 1e-300 * np.eye(m)) if m > 1 else np.sqrt(Qd)
+    P = solve_discrete_lyapunov(Phi, Qd)  # stationary start: no transient
+    x0 = np.linalg.cholesky(P + 1e-18 * np.eye(m)) @ rng.standard_normal(m)
+    e = rng.standard_normal((n, m)) @ Lq.T
+    return _recursion(np.ascontiguousarray(Phi), np.ascontiguousarray(e), np.ascontiguousarray(C[0]), x0)
 
 
 def dryden(w20_m_s: float = 7.7, height_m: float = 0.65, duration_s: float = 600.0, seed: int = 0,
