@@ -176,7 +176,8 @@ def robustness_figure(samples: dict[str, pd.DataFrame], path) -> Path:
                 ax.hist(v, bins=40, alpha=0.5, label=f"{name} ({v.size})")
         ax.set_xlabel(lab)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     fig.suptitle("Robustness over models drawn from the identification covariance (stable samples; inf margins "
                  "not drawn)")
     return _save(fig, path)
