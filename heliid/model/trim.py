@@ -153,7 +153,8 @@ def trim(params: HelicopterParams, speed_n: float = 0.0, speed_e: float = 0.0, c
     rhs_outputs(x, u, wind, pv_free, xdot, out)
     residual = float(np.max(np.abs(xdot[3:])))
     if not np.isfinite(residual) or residual > TRIM_TOL:
-        raise TrimError(f"no trim found for {_describe(cond)}: residual {residual:.3g} after {it} Newton steps")
+        raise TrimError(f"no trim found for {_describe(cond)}: residual {residual:.3g} after {it} Newton steps "
+                        "(the condition is probably outside the flight envelope)")
     _check_limits(params, x, u, z, cond)
     rhs_outputs(x, u, wind, pv, xdot, out)          # with the real limits (inside them: same values)
     residual = float(np.max(np.abs(xdot[3:])))
