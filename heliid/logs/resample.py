@@ -240,8 +240,9 @@ def make_uniform(
             if np.any(np.diff(t[order]) < 0):
                 order = order[np.argsort(t[order], kind="stable")]
             ts = t[order]
-            last_of_run = np.r_[ts[1:] != ts[:-1], True]  # duplicate timestamps: keep the last sample
-            order = order[last_of_run]
+            if len(ts):
+                last_of_run = np.r_[ts[1:] != ts[:-1], True]  # duplicate timestamps: keep the last sample
+                order = order[last_of_run]
             sorted_cache[sources[name]] = (t[order], order)
         t, order = sorted_cache[sources[name]]
         if len(t) < 2:
