@@ -73,3 +73,27 @@ def test_wind_ned_equals_body_wind_rotated():
     rhs(x, u, w_ned, PAR.to_vector(), a)
     rhs_body_wind(x, u, rotation_nb(x[6], x[7], x[8]).T @ w_ned, PAR.to_vector(), b)
     np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_rhs_finite_over_a_wide_random_envelope():
+    # upside down, vortex ring, negative collective, on/below the ground, strong wind: never NaN/inf
+    rng = np.random.default_rng(0)
+    pv = PAR.to_vector()
+    xdot = np.empty(23)
+    scale = np.array([10, 10, 2, 15, 15, 15, 2, 1.2, 3, 5, 5, 5, .3, .3, .5, .3, .3, .4, .06, 3, 3, 3, 1])
+    for _ in range(20000):
+        x = rng.normal(size=23) * scale
+        x[2] = -abs(x[2]) * rng.choice([0.1, 1.0, 10.0])
+        rhs(x, rng.normal(size=4) * [0.3, 0.3, 0.5, 0.06], rng.normal(size=3) * 5, pv, xdot)
+        assert np.all(np.isfinite(xdot))
+
+
+def test_inflow_newton_converges_everywhere():
+    rng = np.random.default_rng(1)
+    K, a = 23.8, 2 * 1.225 * math.pi * 0.82**2
+    for _ in range(20000):
+        c0, w_r, k = rng.normal() * 15, rng.normal() * 10, rng.uniform(0.3, 1.0)
+        mu2 = (rng.normal() * 20) ** 2 * rng.choice([0.0, 1.0])
+        T, v = inflow_solve(c0, mu2, w_r, K, a, k)
+        assert abs(v * math.sqrt(mu2 + (w_r - v) ** 2 + 1e-14) - T / a) < 1e-9
+        assert abs(T - K * (c0 - k * v)) < 1e-9
