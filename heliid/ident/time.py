@@ -401,19 +401,85 @@ def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.
     n, m = B.shape
     Mx = np.zeros((n + m, n + m))
     Mx[:n, :n], Mx[:n, n:] = A, B
-    E = scipy.linalg.expm(Mx * dt)
+    E = _expm_nb(np.ascontiguousarray(Mx * dt))
     return E[:n, :n].copy(), E[:n, n:].copy()
+
+
+@numba.njit(cache=True)
+def _expm_nb(M):  # pragma: no cover - compiled
+    """Matrix exponential by scaling and squaring of an order-16 Taylor series (||M / 2^s|| <= 1/2).
+
+    BLAS-free for the small matrices of a discretisation (scipy's expm agrees to ~1e-14, see tests).
+    """
+    n = M.shape[0]
+    norm = 0.0
+    for i in range(n):
+        row = 0.0
+        for j in range(n):
+            row += abs(M[i, j])
+        norm = max(norm, row)
+    s = 0
+    while norm > 0.5:
+        norm *= 0.5
+        s += 1
+    X = M / (2.0 ** s)
+    E = np.eye(n)
+    T = np.eye(n)
+    for k in range(1, 17):
+        T = _matmul(T, X) / k
+        E = E + T
+    for _ in range(s):
+        E = _matmul(E, E)
+    return E
+
+
+# Small dense products are written as loops: a BLAS call per time step is slow, and on a loaded machine
+# multithreaded BLAS on tiny matrices spins threads for nothing.
+@numba.njit(cache=True)
+def _matvec(M, x, out):  # pragma: no cover - compiled
+    for i in range(M.shape[0]):
+        acc = 0.0
+        for j in range(M.shape[1]):
+            acc += M[i, j] * x[j]
+        out[i] = acc
+
+
+@numba.njit(cache=True)
+def _matmul(A, B):  # pragma: no cover - compiled
+    out = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(B.shape[1]):
+                    out[i, j] += a * B[k, j]
+    return out
 
 
 @numba.njit(cache=True)
 def _sim_windows(Phi, Gam, C, D, uprop, u, starts, ends, x0s, bxd, by, y):  # pragma: no cover - compiled
     n = Phi.shape[0]
+    p = C.shape[0]
+    m = Gam.shape[1]
+    x = np.empty(n)
+    xn = np.empty(n)
     for w in range(starts.shape[0]):
-        x = x0s[w].copy()
-        xn = np.empty(n)
+        x[:] = x0s[w]
         for k in range(starts[w], ends[w]):
-            y[k] = C @ x + D @ u[k] + by
-            xn[:] = Phi @ x + Gam @ uprop[k] + bxd
+            for r in range(p):
+                acc = by[r]
+                for i in range(n):
+                    acc += C[r, i] * x[i]
+                for j in range(m):
+                    acc += D[r, j] * u[k, j]
+                y[k, r] = acc
+            for i in range(n):
+                acc = bxd[i]
+                for j in range(n):
+                    acc += Phi[i, j] * x[j]
+                for j in range(m):
+                    acc += Gam[i, j] * uprop[k, j]
+                xn[i] = acc
             x[:] = xn
 
 
@@ -452,24 +518,79 @@ def _linear_part(Phi, Gb, C, starts, ends, wts, e, use_x0, use_bx, use_by, Nmat,
                     rhs[idx[a]] += wr * val[a] * e[k, r]
                     for b in range(m):
                         Nmat[idx[a], idx[b]] += wr * val[a] * val[b]
-            S = S + O @ Gb
-            O = O @ Phi
+            S = S + _matmul(O, Gb)
+            O = _matmul(O, Phi)
 
 
 @numba.njit(cache=True)
 def _linear_apply(Phi, Gb, C, starts, ends, beta, use_x0, use_bx, use_by, out):  # pragma: no cover
     n = Phi.shape[0]
+    p = C.shape[0]
     W = starts.shape[0]
     ox = n * W
     ob = ox + n
-    bx = beta[ox:ox + n] if use_bx else np.zeros(n)
-    by = beta[ob:] if use_by else np.zeros(C.shape[0])
-    bxd = Gb @ bx
+    bx = beta[ox:ox + n].copy() if use_bx else np.zeros(n)
+    by = beta[ob:].copy() if use_by else np.zeros(p)
+    bxd = np.empty(n)
+    _matvec(Gb, bx, bxd)
+    x = np.empty(n)
+    xn = np.empty(n)
     for w in range(W):
-        x = beta[n * w:n * w + n].copy() if use_x0 else np.zeros(n)
+        if use_x0:
+            x[:] = beta[n * w:n * w + n]
+        else:
+            x[:] = 0.0
         for k in range(starts[w], ends[w]):
-            out[k] += C @ x + by
-            x = Phi @ x + bxd
+            for r in range(p):
+                acc = by[r]
+                for i in range(n):
+                    acc += C[r, i] * x[i]
+                out[k, r] += acc
+            _matvec(Phi, x, xn)
+            for i in range(n):
+                x[i] = xn[i] + bxd[i]
+
+
+@numba.njit(cache=True)
+def _solve_psd_nb(Nm, rhs, rcond):  # pragma: no cover - compiled
+    """Solve a symmetric PSD system by LDL' without pivoting; an unknown whose pivot is below rcond times its
+    own diagonal (dependent on the ones before it) is set to zero. BLAS-free (small systems, called often)."""
+    n = Nm.shape[0]
+    L = np.eye(n)
+    d = np.zeros(n)
+    dmax = 0.0
+    for i in range(n):
+        dmax = max(dmax, Nm[i, i])
+    keep = np.zeros(n, dtype=np.bool_)
+    for j in range(n):
+        s = Nm[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k] * d[k]
+        d[j] = s
+        keep[j] = s > rcond * Nm[j, j] and s > 1e-300 * dmax
+        for i in range(j + 1, n):
+            if keep[j]:
+                a = Nm[i, j]
+                for k in range(j):
+                    a -= L[i, k] * L[j, k] * d[k]
+                L[i, j] = a / d[j]
+            else:
+                L[i, j] = 0.0
+    z = np.zeros(n)
+    for i in range(n):
+        a = rhs[i]
+        for k in range(i):
+            a -= L[i, k] * z[k]
+        z[i] = a
+    for i in range(n):
+        z[i] = z[i] / d[i] if keep[i] else 0.0
+    x = np.zeros(n)
+    for i in range(n - 1, -1, -1):
+        a = z[i]
+        for k in range(i + 1, n):
+            a -= L[k, i] * x[k]
+        x[i] = a
+    return x
 
 
 def make_windows(n_samples: int, dt: float, window_s: float | None,
@@ -581,13 +702,16 @@ class OutputErrorResult:
                 for nm, v, c, cp in zip(self.names, self.theta, self.cr, self.cr_percent)]
 
 
-def _solve_psd(Nm: np.ndarray, rhs: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
-    """Minimum-norm solution of a symmetric PSD system (unobservable directions get zero)."""
+def _solve_psd(Nm: np.ndarray, rhs: np.ndarray, rcond: float = 1e-9, order=None) -> np.ndarray:
+    """A least-squares solution of a symmetric PSD system; unknowns are taken in ``order`` and one that
+    adds (almost) nothing independent of those before it is set to zero (unobservable directions)."""
     if Nm.size == 0:
         return np.zeros(0)
-    w, V = np.linalg.eigh(0.5 * (Nm + Nm.T))
-    keep = w > rcond * max(w.max(), 1e-300)
-    return V[:, keep] @ ((V[:, keep].T @ rhs) / w[keep])
+    order = np.arange(len(rhs)) if order is None else np.asarray(order)
+    Np = np.ascontiguousarray(0.5 * (Nm + Nm.T)[np.ix_(order, order)])
+    x = np.zeros(len(rhs))
+    x[order] = _solve_psd_nb(Np, np.ascontiguousarray(rhs[order]), rcond)
+    return x
 
 
 class OutputError:
@@ -649,7 +773,11 @@ class OutputError:
         nb = n * len(windows) + n + C.shape[0]
         Nm, rhs = np.zeros((nb, nb)), np.zeros(nb)
         _linear_part(Phi, Gb, C, st, en, wts, y - yf, self.estimate_x0, self.state_bias, self.output_bias, Nm, rhs)
-        beta = _solve_psd(Nm, rhs)
+        # preference when nuisance parameters are confounded: output biases, then initial states, then
+        # state-equation biases (a constant output offset is read as a sensor bias first)
+        pW = n * len(windows)
+        order = np.r_[np.arange(pW + n, nb), np.arange(pW), np.arange(pW, pW + n)]
+        beta = _solve_psd(Nm, rhs, order=order)
         yhat = yf.copy()
         _linear_apply(Phi, Gb, C, st, en, beta, self.estimate_x0, self.state_bias, self.output_bias, yhat)
         return yhat, beta, (A, B, C, D)

@@ -168,3 +168,19 @@ def test_as_structure_needs_names():
         as_structure(lambda th: (A2, B2, C2, D2))
     st = as_structure(lambda th: (th[0] * A2, B2, C2, D2), names=["k"], theta0=[1.0])
     np.testing.assert_allclose(st.abcd([2.0])[0], 2 * A2)
+
+
+def test_discretize_matches_scipy_expm():
+    import scipy.linalg
+
+    from heliid.ident.time import discretize
+
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(9, 9)) * 5
+    B = rng.normal(size=(9, 4))
+    Phi, Gam = discretize(A, B, 0.02)
+    M = np.zeros((13, 13))
+    M[:9, :9], M[:9, 9:] = A, B
+    E = scipy.linalg.expm(M * 0.02)
+    np.testing.assert_allclose(Phi, E[:9, :9], rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(Gam, E[:9, 9:], rtol=1e-12, atol=1e-13)

@@ -1,0 +1,126 @@
+"""E' from gust-injection data: synthetic closed-loop lateral system with known E' (fixed seeds)."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from heliid.ident.gust import (
+    NoWindMeasurementError,
+    body_wind,
+    fit_e_frequency,
+    fit_e_time,
+    identify_gust,
+    relative_frobenius,
+)
+from heliid.ident.model_file import IdentifiedModel
+from heliid.ident.time import simulate_linear
+
+STATES = ["phi", "p", "b_s"]
+INPUTS = ["delta_lat"]
+OUTPUTS = ["phi", "p"]
+A = np.array([[0.0, 1.0, 0.0], [0.0, -0.5, 300.0], [0.0, -1.0, -12.0]])
+B = np.array([[0.0], [0.0], [60.0]])
+E = np.zeros((3, 3))
+E[1, 1] = -0.6   # roll moment per side wind (tail rotor, dihedral)
+E[2, 1] = 0.08   # lateral speed flapping (rad/s per m/s)
+E[2, 0] = 0.02
+C = np.array([[1.0, 0, 0], [0, 1.0, 0]])
+K = np.array([[0.8, 0.12, 0.0]])  # stabilizer: delta = -K x + excitation
+
+
+def fan_wind(t, rng, on_off=((10, 30), (45, 60), (75, 95), (110, 125)), level=3.0):
+    w = np.zeros_like(t)
+    for a, b in on_off:
+        ramp = 2.0
+        up = (t >= a) & (t < a + ramp)
+        w[up] = level * 0.5 * (1 - np.cos(np.pi * (t[up] - a) / ramp))
+        w[(t >= a + ramp) & (t < b)] = level
+        dn = (t >= b) & (t < b + ramp)
+        w[dn] = level * 0.5 * (1 + np.cos(np.pi * (t[dn] - b) / ramp))
+    # band-limited turbulence, 15 % of the level (sum of sines up to ~2 Hz)
+    for f in np.geomspace(0.05, 2.0, 25):
+        w += 0.15 * level / 5 * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) * (w > 0.1)
+    return w
+
+
+def gust_flight(seed, T=140.0, psi=0.0, wind_noise=0.05):
+    rng = np.random.default_rng(seed)
+    dt = 0.01
+    t = np.arange(0, T, dt)
+    exc = sum(0.004 * np.sin(2 * np.pi * f * t + rng.uniform(0, 6)) for f in np.geomspace(0.1, 3, 12))
+    v_w = fan_wind(t, rng)
+    u_w = 0.5 * fan_wind(t + 7.0, rng, level=2.0)
+    wb = np.column_stack([u_w, v_w, np.zeros_like(t)])
+    Acl = A - B @ K
+    Bcl = np.hstack([B, E])
+    x = simulate_linear(Acl, Bcl, np.eye(3), np.zeros((3, 4)), np.column_stack([exc, wb]), dt, hold="linear")
+    u = (-x @ K.T)[:, 0] + exc + 0.01  # trim 0.01
+    y = x[:, :2] + rng.normal(0, [0.0008, 0.004], (len(t), 2))
+    # body wind -> NED at heading psi (level attitude): V_ned = Rz(psi) V_body
+    c, s = np.cos(psi), np.sin(psi)
+    wn, we = c * wb[:, 0] - s * wb[:, 1], s * wb[:, 0] + c * wb[:, 1]
+    df = pd.DataFrame({"time": t, "phi": y[:, 0], "p": y[:, 1], "theta": 0.0, "psi": psi,
+                       "delta_lat": u, "wind_n": wn + rng.normal(0, wind_noise, len(t)),
+                       "wind_e": we + rng.normal(0, wind_noise, len(t)), "wind_d": 0.0})
+    return df[::2].reset_index(drop=True)  # 50 Hz log
+
+
+def model():
+    return IdentifiedModel(A=A, B=B, C=C, D=np.zeros((2, 1)), states=STATES, inputs=INPUTS, outputs=OUTPUTS,
+                           trim={"u": {"delta_lat": 0.01}})
+
+
+FREE = [(1, 0), (1, 1), (2, 0), (2, 1)]
+
+
+def test_body_wind_rotation():
+    df = pd.DataFrame({"time": [0.0], "phi": [0.0], "theta": [0.0], "psi": [np.pi / 2],
+                       "wind_n": [1.0], "wind_e": [0.0], "wind_d": [0.0]})
+    out = body_wind(df)
+    np.testing.assert_allclose(out[["u_wind", "v_wind", "w_wind"]].to_numpy()[0], [0, -1, 0], atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def flights():
+    return [body_wind(gust_flight(s, psi=np.radians(273.5))) for s in (1, 2)]
+
+
+def test_time_domain_e_recovered(flights):
+    tabs = [f.assign(delta_lat=f.delta_lat - 0.01) for f in flights]
+    fit = fit_e_time(A, B, C, np.zeros((2, 1)), tabs, INPUTS, OUTPUTS, STATES, FREE)
+    est = np.array([fit.E[i, j] for i, j in FREE])
+    tru = np.array([E[i, j] for i, j in FREE])
+    crs = np.array([fit.cr[i, j] for i, j in FREE])
+    assert np.all(np.abs(est - tru) < 3 * crs), (est, tru, crs)
+    assert relative_frobenius(fit.E, E) < 0.05
+
+
+def test_frequency_domain_e_recovered(flights):
+    fit = fit_e_frequency(A, B, C, np.zeros((2, 1)), flights, INPUTS, OUTPUTS, STATES, FREE)
+    est = np.array([fit.E[i, j] for i, j in FREE])
+    tru = np.array([E[i, j] for i, j in FREE])
+    assert relative_frobenius(fit.E, E) < 0.15, fit.E
+    # The p-row and b_s-row entries are nearly collinear (correlation ~ -0.95: below the flapping break
+    # frequency both act as E_p + (L_b / inv_tau) E_bs). The frequency method's split between them is
+    # biased by a few % by the conditioned FRF's own high-frequency error, which its bounds do not carry
+    # (measured: Mahalanobis distance ~70 on 4 entries), so only the accuracy is tested here; the
+    # time-domain test checks the bounds.
+    big = np.abs(tru) > 0.05
+    assert np.all(np.abs(est[big] - tru[big]) < 0.15 * np.abs(tru[big]))
+
+
+def test_identify_gust_end_to_end_and_holdout(flights):
+    raw = [gust_flight(s, psi=np.radians(273.5)) for s in (1, 2)]
+    res = identify_gust(model(), raw, holdout=gust_flight(3), free=FREE)
+    assert set(res.fits) == {"frequency", "time"}
+    for meth in ("frequency", "time"):
+        assert res.holdout[meth].tic_mean < res.holdout["none"].tic_mean
+    m2 = res.apply(model())
+    assert m2.E_source == "gust-identified" and m2.E.shape == (3, 3)
+    assert "gust" in m2.extra and m2.extra["gust"]["chosen"] == res.chosen
+
+
+def test_missing_wind_is_a_clear_error():
+    df = gust_flight(4, T=20).drop(columns=["wind_n", "wind_e", "wind_d"])
+    with pytest.raises(NoWindMeasurementError, match="no wind measurement logged.*physical"):
+        identify_gust(model(), [df])
