@@ -22,8 +22,11 @@ Definitions (documented in ``docs/validation.md``):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.linalg
+from numba import njit
 
 __all__ = [
     "frequency_grid",
@@ -65,7 +68,8 @@ def ss_freqresp(A, B, C, D, w) -> np.ndarray:
     CV = C @ V
     # H[k, w] = CV diag(1/(s - lam)) Vinv_B + D
     inv = 1.0 / (s[..., :, None] - lam[..., None, :])  # (..., n_w, n)
-    H = np.einsum("...pn,...wn,...nm->...wpm", CV, inv, Vinv_B, optimize=True) + D[..., None, :, :]
+    # batched matmul is much faster than a three-operand einsum here
+    H = CV[..., None, :, :] @ (inv[..., :, None] * Vinv_B[..., None, :, :]) + D[..., None, :, :]
     bad = ~np.isfinite(cond) | (cond > 1e8)
     if np.any(bad):
         H = np.array(H)
@@ -86,7 +90,7 @@ def modal_response(lam, CV, VinvB, s) -> np.ndarray:
     s (..., n_w) complex, one grid per sample allowed. Returns (..., n_w, p, m).
     """
     inv = 1.0 / (s[..., :, None] - lam[..., None, :])
-    return np.einsum("...pn,...wn,...nm->...wpm", CV, inv, VinvB, optimize=True)
+    return CV[..., None, :, :] @ (inv[..., :, None] * VinvB[..., None, :, :])
 
 
 def delay_factors(w, delays_s) -> np.ndarray:
@@ -131,6 +135,53 @@ def _interp_crossings(x_log, f, g=None):
     return t
 
 
+@njit(cache=True)
+def _margins_kernel(lw, Lre, Lim, out):  # pragma: no cover - compiled
+    """Per row b of L (B, n_w): out[b] = gm_up_db, gm_down_db, w_up, w_down, pm_deg, w_pm (see siso_margins)."""
+    nb, nw = Lre.shape
+    for b in range(nb):
+        k_up, k_dn, w_up, w_dn = np.inf, 0.0, np.nan, np.nan
+        pm_best, w_pm = np.inf, np.nan
+        ph = math.atan2(Lim[b, 0], Lre[b, 0])
+        mag0 = math.hypot(Lre[b, 0], Lim[b, 0])
+        f0 = 20.0 * math.log10(mag0 + 1e-300)
+        if abs(Lim[b, 0]) < 1e-3 * mag0 and Lre[b, 0] < 0.0:  # L(0+) on the negative real axis
+            kk = 1.0 / (-Lre[b, 0])
+            if kk > 1.0 and kk < k_up:
+                k_up, w_up = kk, math.exp(lw[0])
+            elif kk < 1.0 and kk > k_dn:
+                k_dn, w_dn = kk, math.exp(lw[0])
+        for j in range(nw - 1):
+            re1, im1 = Lre[b, j + 1], Lim[b, j + 1]
+            d = math.atan2(im1, re1) - math.atan2(Lim[b, j], Lre[b, j])
+            d = (d + math.pi) % (2 * math.pi) - math.pi  # np.unwrap's step, in [-pi, pi)
+            ph1 = ph + d
+            f1 = 20.0 * math.log10(math.hypot(re1, im1) + 1e-300)
+            if np.sign(f0) != np.sign(f1) and math.isfinite(f0) and math.isfinite(f1):
+                t = f0 / (f0 - f1)
+                pc = ph + t * (ph1 - ph)
+                pm = math.degrees((pc + math.pi) % (2 * math.pi))
+                if pm > 180.0:
+                    pm -= 360.0
+                if abs(pm) < pm_best:
+                    pm_best, w_pm = abs(pm), math.exp(lw[j] + t * (lw[j + 1] - lw[j]))
+            g0, g1 = Lim[b, j], im1
+            if np.sign(g0) != np.sign(g1):
+                t = g0 / (g0 - g1)
+                rc = Lre[b, j] + t * (re1 - Lre[b, j])
+                if rc < 0.0:
+                    kk = 1.0 / (-rc)
+                    wc = math.exp(lw[j] + t * (lw[j + 1] - lw[j]))
+                    if kk > 1.0 and kk < k_up:
+                        k_up, w_up = kk, wc
+                    elif kk < 1.0 and kk > k_dn:
+                        k_dn, w_dn = kk, wc
+            ph, f0 = ph1, f1
+        out[b, 0] = 20.0 * math.log10(k_up) if k_up < np.inf else np.inf
+        out[b, 1] = -20.0 * math.log10(k_dn) if k_dn > 0.0 else np.inf
+        out[b, 2], out[b, 3], out[b, 4], out[b, 5] = w_up, w_dn, pm_best, w_pm
+
+
 def siso_margins(w, L) -> dict[str, np.ndarray]:
     """Classical gain and phase margins of a SISO loop gain L(jw) on a dense grid w, shape (..., n_w).
 
@@ -139,51 +190,21 @@ def siso_margins(w, L) -> dict[str, np.ndarray]:
     ``gm_up_db`` (gain increase to instability, inf if none), ``gm_down_db`` (gain decrease, positive dB,
     inf if none), ``w_gm`` (rad/s, where the worse one sits), ``pm_deg`` (the smallest phase change of either
     sign, |180 deg + angle L| over all crossovers, that puts L on -1; inf if |L| never crosses 1),
-    ``w_pm`` (rad/s).
+    ``w_pm`` (rad/s). The crossing search is a compiled loop over the grid (numba).
     """
     w = np.asarray(w, dtype=float)
-    L = np.asarray(L)
-    lw = np.log(w)
-    dlw = np.diff(lw)
-    # --- gain crossovers: |L| = 1
-    mag_db = 20 * np.log10(np.abs(L) + 1e-300)
-    ph = np.unwrap(np.angle(L), axis=-1)
-    t = _interp_crossings(lw, mag_db)
-    ph_c = ph[..., :-1] + t * (ph[..., 1:] - ph[..., :-1])
-    pm = np.degrees(np.mod(ph_c + np.pi, 2 * np.pi))  # 180 + phase, in [0, 360)
-    pm = np.where(pm > 180.0, pm - 360.0, pm)  # in (-180, 180]
-    wc = np.exp(lw[:-1] + t * dlw)
-    abs_pm = np.where(np.isnan(pm), np.inf, np.abs(pm))
-    j = np.argmin(abs_pm, axis=-1)
-    pm_deg = np.take_along_axis(abs_pm, j[..., None], -1)[..., 0]
-    w_pm = np.take_along_axis(np.where(np.isnan(pm), np.nan, wc), j[..., None], -1)[..., 0]
-    # --- negative real axis crossings: Im L = 0 with Re L < 0
-    t2 = _interp_crossings(lw, L.imag)
-    re_c = L.real[..., :-1] + t2 * (L.real[..., 1:] - L.real[..., :-1])
-    w2 = np.exp(lw[:-1] + t2 * dlw)
-    valid = np.isfinite(t2) & (re_c < 0)
-    # low-frequency end: L(0+) real and negative counts as a crossing at w -> 0
-    L0 = L[..., 0]
-    low_real = (np.abs(L0.imag) < 1e-3 * np.abs(L0)) & (L0.real < 0)
-    x = np.concatenate([np.where(valid, -re_c, np.nan), np.where(low_real, -L0.real, np.nan)[..., None]], -1)
-    wx = np.concatenate([w2, np.broadcast_to(w[0], L0.shape)[..., None]], -1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        kfac = 1.0 / x  # gain factor that puts L on -1
-    up = np.where(kfac > 1.0, kfac, np.inf)
-    down = np.where(kfac < 1.0, kfac, 0.0)
-    i_up = np.argmin(up, axis=-1)
-    i_dn = np.argmax(down, axis=-1)
-    k_up = np.take_along_axis(up, i_up[..., None], -1)[..., 0]
-    k_dn = np.take_along_axis(down, i_dn[..., None], -1)[..., 0]
-    with np.errstate(divide="ignore"):
-        gm_up_db = 20 * np.log10(k_up)
-        gm_down_db = -20 * np.log10(k_dn)
-    gm_db = np.minimum(gm_up_db, gm_down_db)
-    w_gm = np.where(gm_up_db <= gm_down_db, np.take_along_axis(wx, i_up[..., None], -1)[..., 0],
-                    np.take_along_axis(wx, i_dn[..., None], -1)[..., 0])
-    w_gm = np.where(np.isfinite(gm_db), w_gm, np.nan)
-    return {"gm_db": gm_db, "gm_up_db": gm_up_db, "gm_down_db": gm_down_db, "w_gm": w_gm,
-            "pm_deg": pm_deg, "w_pm": w_pm}
+    L = np.asarray(L, dtype=complex)
+    lead = L.shape[:-1]
+    Lf = L.reshape(-1, L.shape[-1])
+    out = np.empty((Lf.shape[0], 6))
+    _margins_kernel(np.log(w), np.ascontiguousarray(Lf.real), np.ascontiguousarray(Lf.imag), out)
+    out = out.reshape(lead + (6,))
+    up, dn = out[..., 0], out[..., 1]
+    gm = np.minimum(up, dn)
+    w_gm = np.where(up <= dn, out[..., 2], out[..., 3])
+    w_gm = np.where(np.isfinite(gm), w_gm, np.nan)
+    return {"gm_db": gm, "gm_up_db": up, "gm_down_db": dn, "w_gm": w_gm, "pm_deg": out[..., 4],
+            "w_pm": out[..., 5]}
 
 
 def disk_margin_from_alpha(alpha) -> dict[str, np.ndarray]:
