@@ -1,0 +1,187 @@
+"""Simulator speed and memory benchmark (prints its figures; run once: the machine is shared).
+
+    python benchmarks/bench_sim.py            # full: 20-minute flight, 256 one-minute flights
+    python benchmarks/bench_sim.py --quick    # smaller sizes, for a smoke run
+
+Figures:
+ 1. one 20-minute closed-loop flight (paper model, RK4 at 1 kHz, sensors, LQR stabilizer): wall time
+    of the compiled loop alone and of the whole simulate() call, real-time factors (target >= 1000x);
+ 2. the same right-hand side integrated by scipy solve_ivp (RK45) open loop over a shorter span, scaled,
+    against our RK4 loop on the identical open-loop problem: the speed ratio;
+ 3. a batch of 256 one-minute flights (different seeds, masses, Dryden turbulence) through
+    simulate_batch: aggregate real-time factor (target >= 20,000x) and peak memory (target < 2 GB).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import time
+import tracemalloc
+
+import numpy as np
+from numba import njit
+
+from heliid.model.dynamics import rhs
+
+
+@njit(cache=True)
+def _rhs_loop(x, u, w, pv, xd, n):  # the model's rhs called n times from compiled code
+    s = 0.0
+    for _ in range(n):
+        rhs(x, u, w, pv, xd)
+        s += xd[5]
+    return s
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    long_s = 120.0 if args.quick else 1200.0
+    n_batch = 16 if args.quick else 256
+    batch_s = 60.0
+    ivp_s = 5.0
+
+    import numba
+    from scipy.integrate import solve_ivp
+
+    from heliid.model import HelicopterParams, rotation_nb, trim
+    from heliid.sim import OpenLoop, SensorConfig, manoeuvres, simulate, simulate_batch, wind
+    from heliid.sim.engine import run_setups
+    from heliid.sim.simulate import _prepare
+
+    p = HelicopterParams.paper()
+    print(f"numba {numba.__version__}, threads {numba.config.NUMBA_NUM_THREADS}, cores {os.cpu_count()}, "
+          f"load average at start {os.getloadavg()[0]:.1f} (shared machine: timings are pessimistic)")
+    # warm-up (compilation / cache load) outside every timing
+    simulate(p, manoeuvres.hover(duration_s=1.0))
+    simulate_batch([dict(params=p, manoeuvre=manoeuvres.hover(duration_s=1.0), seed=s) for s in range(2)])
+
+    # 1. one long closed-loop flight
+    man = manoeuvres.hover(duration_s=long_s)
+    ctx = _prepare(p, man, seed=1)
+    t0 = time.perf_counter()
+    run_setups([ctx.setup])
+    loop_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    res = simulate(p, man, seed=1)
+    total_s = time.perf_counter() - t0
+    assert not res.failed
+    print(f"[1] {long_s:.0f} s closed-loop flight, RK4 1 kHz, full model + sensors + LQR:")
+    print(f"    compiled loop {loop_s:.3f} s wall -> {long_s / loop_s:,.0f}x real time (target >= 1000x)")
+    print(f"    whole simulate() {total_s:.3f} s wall -> {long_s / total_s:,.0f}x real time (trim, design, tables)")
+
+    # 2. scipy solve_ivp RK45 on the same rhs, open loop from a perturbed hover trim, vs our loop on the
+    #    same problem; accuracy of each at t = ivp_s against a DOP853 rtol 1e-12 reference
+    tp = trim(p, height=5.0)
+    pv = p.to_vector()
+    u = tp.u.copy()
+    w0 = np.zeros(3)
+    xd = np.zeros(23)
+    x0 = tp.x.copy()
+    x0[9], x0[3] = 0.2, 0.5  # roll rate 0.2 rad/s, 0.5 m/s forward
+
+    def f(t, x):
+        rhs(np.ascontiguousarray(x), u, w0, pv, xd)
+        return xd.copy()
+
+    body = slice(3, 12)  # u v w phi theta psi p q r
+    ref = solve_ivp(f, (0.0, ivp_s), x0, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+    rows = []
+    for label, kw in (("RK45 default tol (rtol 1e-3)", {}), ("RK45 rtol 1e-6 atol 1e-9", dict(rtol=1e-6, atol=1e-9)),
+                      ("RK45 max_step 1 ms", dict(max_step=1e-3))):
+        t0 = time.perf_counter()
+        sol = solve_ivp(f, (0.0, ivp_s), x0, method="RK45", **kw)
+        el = time.perf_counter() - t0
+        rows.append((label, el, sol.nfev, float(np.max(np.abs(sol.y[body, -1] - ref[body])))))
+    ol = _prepare(p, manoeuvres.hover(duration_s=ivp_s + 0.01), controller=OpenLoop(u), initial=x0,
+                  sensors=SensorConfig(noise=False))
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        raw = run_setups([ol.setup])[0]
+        times.append(time.perf_counter() - t0)
+    ours = min(times)
+    i_end = int(round(ivp_s * ol.setup.sensors.truth_hz))
+    assert abs(raw.truth[i_end, 0] - ivp_s) < 1e-9
+    err = float(np.max(np.abs(raw.truth[i_end, 1:24][body] - ref[body])))
+    print(f"[2] open loop {ivp_s:.0f} s from a perturbed hover trim, same rhs; "
+          "error = max |body state - DOP853 1e-12|:")
+    print(f"    heliid RK4 1 kHz loop: {ours * 1e3:.1f} ms, {4 * int(ivp_s * 1000)} rhs calls, error {err:.1e}")
+    for label, el, nfev, e in rows:
+        print(f"    scipy {label}: {el * 1e3:.1f} ms, {nfev} rhs calls, error {e:.1e} "
+              f"-> heliid {el / ours:,.1f}x faster")
+    # closed loop the scipy way: one solve_ivp per 5 ms controller tick (ZOH), the same LQR step from Python
+    from heliid.sim import BaselineStabilizer
+    from heliid.sim.stabilizer import lqr_step
+
+    stab = BaselineStabilizer(p, tp)
+    cs, cp = stab.initial_state(tp), stab.params_vector()
+    refv = np.zeros(10)
+    refv[2] = -5.0
+    meas = np.zeros(16)
+    ucmd = np.zeros(4)
+    x = x0.copy()
+    span = 2.0
+    t0 = time.perf_counter()
+    for k in range(int(span * 200)):
+        R = np.array(rotation_nb(x[6], x[7], x[8]))
+        meas[0:3], meas[3:6], meas[6:12], meas[15] = x[0:3], R @ x[3:6], x[6:12], -x[2]
+        lqr_step(k / 200, meas, refv, cs, cp, ucmd)
+        u[:] = ucmd
+        x = solve_ivp(f, (k / 200, (k + 1) / 200), x, method="RK45").y[:, -1]
+    el = time.perf_counter() - t0
+    print(f"    closed loop (LQR at 200 Hz, ZOH) with scipy RK45 default tol, one solve_ivp per tick: "
+          f"{el / span * 1e3:.0f} ms per s of flight vs heliid {loop_s / long_s * 1e3:.2f} ms (sensors included)"
+          f" -> heliid {el / span / (loop_s / long_s):,.0f}x faster")
+    u[:] = tp.u
+    n = 200_000
+    _rhs_loop(tp.x.copy(), u, w0, pv, xd, 10)  # compile
+    t0 = time.perf_counter()
+    _rhs_loop(tp.x.copy(), u, w0, pv, xd, n)
+    t_trim = (time.perf_counter() - t0) / n
+    t0 = time.perf_counter()
+    _rhs_loop(x0, u, w0, pv, xd, n)
+    t_pert = (time.perf_counter() - t0) / n
+    print(f"    model rhs alone (compiled loop): {t_trim * 1e9:.0f} ns per call at the exact trim, "
+          f"{t_pert * 1e9:.0f} ns at the perturbed state; one closed-loop step = {loop_s / long_s / 1000 / t_pert:.1f} "
+          f"perturbed-rhs calls")
+
+    # 3. batch of one-minute flights
+    cases = []
+    for s in range(n_batch):
+        cases.append(dict(params=p.replace(mass=p.mass * (1 + 0.05 * np.sin(s))), manoeuvre=manoeuvres.hover(
+            duration_s=batch_s), seed=s, wind=wind.dryden(w20_m_s=5.0, height_m=5.0, duration_s=batch_s, seed=s)))
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    ctxs = [_prepare(**c) for c in cases]
+    prep_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    run_setups([c.setup for c in ctxs])
+    run_s = time.perf_counter() - t0
+    del ctxs
+    t0 = time.perf_counter()
+    results = simulate_batch(cases)
+    batch_total = time.perf_counter() - t0
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    failed = sum(r.failed for r in results)
+    logged = sum(sum(df.memory_usage(index=False).sum() for df in r.tables.values()) for r in results)
+    agg = n_batch * batch_s
+    print(f"[3] batch of {n_batch} x {batch_s:.0f} s flights (Dryden, mass +-5 %, own seeds), {failed} failed:")
+    print(f"    compiled batch loop {run_s:.2f} s wall -> {agg / run_s:,.0f}x real time aggregate (target >= 20,000x)")
+    print(f"    set-up (trim, LQR design, Dryden, noise) {prep_s:.2f} s; whole simulate_batch {batch_total:.2f} s "
+          f"-> {agg / batch_total:,.0f}x")
+    print(f"    logged tables {logged / 2**20:.0f} MiB; peak traced (numpy/Python) {peak / 2**20:.0f} MiB; "
+          f"process peak RSS {_peak_rss_mb():.0f} MiB (target < 2048 MiB)")
+    print(f"load average at end {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
