@@ -490,11 +490,16 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
     reason = np.where(hdr["magic"] != BLOCK_MAGIC, "bad block header", "impossible block header")
     reason = reason.astype(object)
     if verify_crc:
-        for i in np.flatnonzero(ok):
-            o = int(offsets[i])
-            if zlib.crc32(mm[o + 8 : o + bs]) != int(hdr["crc"][i]):
-                ok[i] = False
-                reason[i] = "CRC mismatch"
+        view = memoryview(mm)  # slices of a memoryview are zero-copy (slices of the mmap are bytes copies)
+        crcs = hdr["crc"].tolist()
+        try:
+            for i in np.flatnonzero(ok).tolist():
+                o = hs + i * bs
+                if zlib.crc32(view[o + 8 : o + bs]) != crcs[i]:
+                    ok[i] = False
+                    reason[i] = "CRC mismatch"
+        finally:
+            view.release()
     # all-zero blocks after the last good block are pre-allocated, never-written space, not data loss
     zero = (hdr["magic"] == b"") & (hdr["crc"] == 0) & (hdr["seq"] == 0) & (hdr["count"] == 0)
     last_ok = int(np.flatnonzero(ok)[-1]) if ok.any() else -1
@@ -511,34 +516,40 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
         seq = hdr["seq"][good].astype(np.int64)
 
     # decode data, group by group, straight from the map
-    block_t0: dict[int, float] = {}
-    block_t1: dict[int, float] = {}
+    block_t0 = np.full(nblk, np.nan)  # first and last sample time of each good data block (for loss reports)
+    block_t1 = np.full(nblk, np.nan)
     for gid, g in enumerate(groups):
         idx = good[is_data[good] & (hdr["group"][good] == gid)]
         cap, dt = int(caps[gid]), g["dtype"]
         counts = hdr["count"][idx].astype(np.int64)
         cols: dict[str, np.ndarray] = {}
-        if nblk and cap:
+        if nblk and cap and len(idx):
             recs = np.ndarray(
                 (nblk, cap), dtype=dt, buffer=mm, offset=hs + _BLOCK_HEADER_SIZE, strides=(bs, dt.itemsize)
             )
-            full = bool(np.all(counts == cap))
-            contiguous = len(idx) > 0 and idx[-1] - idx[0] + 1 == len(idx)
-            mask = None if full else (np.arange(cap)[None, :] < counts[:, None])
-            for name in dt.names:
-                if contiguous:
-                    block = recs[idx[0] : idx[-1] + 1][name]  # a view of the map: the copy happens below, once
+            total = int(counts.sum())
+            cols = {name: np.empty(total, dtype=dt.fields[name][0]) for name in dt.names}
+            # transpose records -> columns a cache-sized run of blocks at a time (one pass over memory)
+            step = max(1, (1 << 20) // bs)
+            starts = np.concatenate(([0], np.cumsum(counts)))
+            for k0 in range(0, len(idx), step):
+                sel = idx[k0 : k0 + step]
+                n_sel = counts[k0 : k0 + step]
+                block = recs[sel[0] : sel[-1] + 1] if sel[-1] - sel[0] + 1 == len(sel) else recs[sel]
+                a, b = int(starts[k0]), int(starts[k0 + len(sel)])
+                if np.all(n_sel == cap):
+                    for name in dt.names:
+                        cols[name][a:b].reshape(len(sel), cap)[...] = block[name]
                 else:
-                    block = recs[name][idx]
-                cols[name] = np.ascontiguousarray(block).reshape(-1) if full else block[mask]
-            del recs
-            if len(idx):
-                first = np.concatenate(([0], np.cumsum(counts)[:-1]))
-                tcol = cols["time"]
-                for b, i in enumerate(idx):
-                    if counts[b]:
-                        block_t0[int(i)] = float(tcol[first[b]])
-                        block_t1[int(i)] = float(tcol[first[b] + counts[b] - 1])
+                    mask = np.arange(cap)[None, :] < n_sel[:, None]
+                    for name in dt.names:
+                        cols[name][a:b] = block[name][mask]
+            del recs, block, sel
+            first = np.concatenate(([0], np.cumsum(counts)[:-1]))
+            nonempty = counts > 0
+            tcol = cols["time"]
+            block_t0[idx[nonempty]] = tcol[first[nonempty]]
+            block_t1[idx[nonempty]] = tcol[(first + counts - 1)[nonempty]]
         else:
             cols = {name: np.empty(0, dtype=dt.fields[name][0]) for name in dt.names}
         log.tables[g["name"]] = pd.DataFrame(cols, copy=False)
@@ -592,8 +603,8 @@ def _report_bad_blocks(log, path, bad, reason, hdr, offsets, groups, good, is_da
             gblocks = good_data[hdr["group"][good_data] == gid]
             before, after = gblocks[gblocks < a], gblocks[gblocks > b]
             n_claimed = int(sum(int(hdr["count"][i]) for i in run if claimable[i] and int(hdr["group"][i]) == gid))
-            ta = t1.get(int(before[-1])) if len(before) else None
-            tb = t0.get(int(after[0])) if len(after) else None
+            ta = float(t1[before[-1]]) if len(before) else None
+            tb = float(t0[after[0]]) if len(after) else None
             span = (
                 f"between t={ta:.6g} s and t={tb:.6g} s"
                 if ta is not None and tb is not None
