@@ -135,7 +135,8 @@ def bench_monte_carlo() -> None:
         simulate(p, sc.manoeuvre, sc.wind, ctrl, 60.0, seed=k)
     t_one = (time.perf_counter() - t0) / 3
     print(f"Monte Carlo 100 flights x 60 s (serial back-end, simulate_batch chunks): {t_mc:.2f} s (target < 60 s) | "
-          f"single simulate() x 100 ~{100 * t_one:.1f} s -> x{100 * t_one / t_mc:.2f}; failed {int(df['failed'].sum())}")
+          f"single simulate() x 100 ~{100 * t_one:.1f} s -> x{100 * t_one / t_mc:.2f}; "
+          f"failed {int(df['failed'].sum())}")
 
 
 def main() -> None:
