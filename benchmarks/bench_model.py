@@ -7,6 +7,8 @@ Run: python benchmarks/bench_model.py
 
 from __future__ import annotations
 
+import math
+import os
 import time
 
 import numpy as np
@@ -26,6 +28,16 @@ def _loop(n, x, u, w, pv, xdot):
         rhs(x, u, w, pv, xdot)
         acc += xdot[5]
     x[3] = base
+    return acc
+
+
+@njit(cache=True)
+def _trig(n, x):
+    """Reference kernel: one sin, one cos, one sqrt per call (load-independent unit for the ratio)."""
+    acc = 0.0
+    for i in range(n):
+        a = x[3] + 1e-9 * (i & 1023)
+        acc += math.sin(a) + math.cos(a) + math.sqrt(a + 2.0)
     return acc
 
 
@@ -67,13 +79,17 @@ def main() -> None:
     _loop(10, *cases["hover OGE"], w0, pv, xdot)
     _floor(10, cases["hover OGE"][0].copy(), xdot)
     floor_ns = _best(lambda: _floor(n, cases["hover OGE"][0].copy(), xdot)) / n * 1e9
+    _trig(10, cases["hover OGE"][0])
+    trig_ns = _best(lambda: _trig(n, cases["hover OGE"][0])) / n * 1e9
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machine: timings pessimistic)")
     print(f"compiled loop floor (copy 23 floats): {floor_ns:8.1f} ns/call")
+    print(f"reference kernel (sin + cos + sqrt):  {trig_ns:8.1f} ns/call")
     results = {}
     for name, (x, u) in cases.items():
         ns = _best(lambda: _loop(n, x, u, w0, pv, xdot)) / n * 1e9  # noqa: B023
         results[name] = ns
-        print(f"rhs, compiled loop, {name:20s}: {ns:8.1f} ns/call   {'OK' if ns < TARGET_NS else 'MISSED'}"
-              f" (target < {TARGET_NS:.0f} ns)")
+        print(f"rhs, compiled loop, {name:20s}: {ns:8.1f} ns/call = {ns / trig_ns:5.1f} x reference kernel   "
+              f"{'OK' if ns < TARGET_NS else 'MISSED'} (target < {TARGET_NS:.0f} ns)")
     x, u = cases["hover OGE"]
     m = 20000
     py_ns = _best(lambda: [rhs(x, u, w0, pv, xdot) for _ in range(m)], 3) / m * 1e9

@@ -29,7 +29,7 @@ NEWTON_MAXIT = 40
 Z_HUB_MIN_R = 0.2      # hub heights below 0.2 R are treated as 0.2 R (keeps ground effect finite in a crash)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def inflow_solve(c0, mu2, w_r, K, two_rho_A, k_ge):  # pragma: no cover - compiled
     """Thrust and momentum inflow solved together (eq. 8 as ERRATA corrects it), Newton to |dv| < 1e-10.
 
@@ -67,7 +67,7 @@ def inflow_solve(c0, mu2, w_r, K, two_rho_A, k_ge):  # pragma: no cover - compil
     return K * (c0 - k_ge * v), v
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ground_effect_factor(z_hub, R, ge_scale):  # pragma: no cover - compiled
     """Induced-velocity (= induced-power) factor at hub height z_hub (m): Hayden's fit, normalised to 1 far up.
 
@@ -81,12 +81,12 @@ def ground_effect_factor(z_hub, R, ge_scale):  # pragma: no cover - compiled
     return 1.0 - ge_scale * (1.0 - kh)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _clip(x, lo, hi):  # pragma: no cover - compiled
     return lo if x < lo else (hi if x > hi else x)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _servo(pos, rate, cmd, lo, hi, rmax, wn, zeta, order, xdot, i_pos, i_rate):  # pragma: no cover
     """Servo with position and rate limits: second order (wn, zeta) or first order (pole at wn)."""
     cmd = _clip(cmd, lo, hi)
@@ -104,7 +104,7 @@ def _servo(pos, rate, cmd, lo, hi, rmax, wn, zeta, order, xdot, i_pos, i_rate): 
     xdot[i_rate] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs):  # pragma: no cover - compiled
     """Everything: writes xdot, returns the OUTPUT_NAMES values as a tuple. (uw, vw, ww) is body-axis wind;
     (sf, cf, st, ct, ss, cs) are sin/cos of phi, theta, psi (computed once by the caller)."""
@@ -277,7 +277,7 @@ def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs):  # pragma: no cove
     return T, vi, Q, sense * T_tr, ax, ay, az, z_hub, power, Fn_tot, k_ge
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(x, u, wind_ned, pvec, xdot):  # pragma: no cover - compiled
     """dx/dt for state x (23), controls u (4, rad), NED wind (3, m/s), parameter vector; writes xdot (23)."""
     phi, theta, psi = x[6], x[7], x[8]
@@ -292,14 +292,14 @@ def rhs(x, u, wind_ned, pvec, xdot):  # pragma: no cover - compiled
     _core(x, u, uw, vw, ww, pvec, xdot, sf, cf, st, ct, ss, cs)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs_body_wind(x, u, wind_body, pvec, xdot):  # pragma: no cover - compiled
     """As :func:`rhs` with the wind given in body axes [u_wind, v_wind, w_wind] (the E' inputs, eq. 18)."""
     _core(x, u, wind_body[0], wind_body[1], wind_body[2], pvec, xdot,
           math.sin(x[6]), math.cos(x[6]), math.sin(x[7]), math.cos(x[7]), math.sin(x[8]), math.cos(x[8]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs_outputs(x, u, wind_ned, pvec, xdot, out):  # pragma: no cover - compiled
     """Writes xdot (23) and out (``OUTPUT_NAMES``, 11) in one evaluation, no allocation."""
     phi, theta, psi = x[6], x[7], x[8]
@@ -315,7 +315,7 @@ def rhs_outputs(x, u, wind_ned, pvec, xdot, out):  # pragma: no cover - compiled
         out[i] = res[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def outputs(x, u, wind_ned, pvec, out):  # pragma: no cover - compiled
     """Writes ``OUTPUT_NAMES`` (thrust, v_induced, torque, tail_thrust, ax, ay, az, hub_height, ...) into out."""
     xdot = np.empty(N_STATES)
