@@ -48,12 +48,23 @@ def to_json_text(obj: Any, indent: int | None = 1) -> str:
     return json.dumps(_clean_floats(plain), indent=indent, allow_nan=False)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write data to path atomically (temporary file in the same folder, fsync, rename)."""
+    """Write data to path atomically (temporary file in the same folder, fsync, rename).
+
+    The file gets the permissions an ordinary ``open(path, "wb")`` would give (0666 less the umask),
+    not mkstemp's private 0600.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -84,6 +95,7 @@ def atomic_directory(path: str | os.PathLike, overwrite: bool = True) -> Iterato
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes private 0700 folders
     try:
         yield tmp
         if path.exists():

@@ -1,0 +1,56 @@
+"""Atomic outputs: nothing half-written survives an exception; files get ordinary permissions."""
+
+import hashlib
+import os
+import stat
+
+import numpy as np
+import pytest
+
+from heliid._io import atomic_directory, atomic_write_bytes, atomic_write_json, sha256_file, to_json_text
+
+
+def test_atomic_write_has_umask_permissions(tmp_path):
+    old = os.umask(0o022)
+    try:
+        p = atomic_write_bytes(tmp_path / "a.bin", b"xyz")
+    finally:
+        os.umask(old)
+    assert p.read_bytes() == b"xyz"
+    assert stat.S_IMODE(p.stat().st_mode) == 0o644
+
+
+def test_failed_directory_leaves_old_folder_and_no_temporaries(tmp_path):
+    target = tmp_path / "flight"
+    target.mkdir()
+    (target / "keep.txt").write_text("old")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_directory(target) as tmp:
+            (tmp / "new.txt").write_text("half")
+            raise KeyboardInterrupt
+    assert sorted(os.listdir(tmp_path)) == ["flight"]
+    assert os.listdir(target) == ["keep.txt"]
+
+
+def test_directory_replaces_on_success(tmp_path):
+    target = tmp_path / "flight"
+    target.mkdir()
+    (target / "old.txt").write_text("old")
+    with atomic_directory(target) as tmp:
+        (tmp / "new.txt").write_text("new")
+    assert os.listdir(target) == ["new.txt"]
+    assert sorted(os.listdir(tmp_path)) == ["flight"]
+
+
+def test_json_numpy_and_nan(tmp_path):
+    text = to_json_text({"a": np.arange(3), "b": np.float64(np.nan), "c": np.int64(4)})
+    assert '"b": null' in text and '"c": 4' in text
+    p = atomic_write_json(tmp_path / "x.json", {"v": np.eye(2)})
+    assert p.read_text().count("1.0") == 2
+
+
+def test_sha256_matches_hashlib(tmp_path):
+    data = os.urandom(5_000_000)
+    p = tmp_path / "big"
+    p.write_bytes(data)
+    assert sha256_file(p, chunk_bytes=65536) == hashlib.sha256(data).hexdigest()
