@@ -1,5 +1,96 @@
-"""`heliid demo` (placeholder until its stage lands)."""
+"""`heliid demo`: the whole pipeline on the built-in helicopter (a thin shell over heliid.demo.run_demo)."""
 
-from heliid.cli._common import placeholder_command
+from __future__ import annotations
 
-demo = placeholder_command("demo")
+import math
+import time
+from typing import Any
+
+import click
+
+from heliid.cli._common import console, err_console, print_table, user_errors
+
+STAGES = ("simulate", "import", "identify", "synth", "validate")
+
+
+def _fmt(v: Any, nd: int = 4) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, float)):
+        if isinstance(v, float) and not math.isfinite(v):
+            return "-"
+        return f"{v:.{nd}g}"
+    return str(v)
+
+
+def _print_summary(res) -> None:
+    from heliid.demo import PRIOR_ERROR
+
+    rows = []
+    for p in res.parameters:
+        if not p.get("free", True) or p.get("truth") is None:
+            continue
+        truth, value = p["truth"], p["value"]
+        err = 100.0 * (value - truth) / abs(truth) if truth else float("nan")
+        rows.append([p["name"], _fmt(value), _fmt(truth), _fmt(err, 2), _fmt(p.get("cr_percent"), 3)])
+    print_table("identified paper9 parameters vs the simulator's truth (prior started off: "
+                + ", ".join(f"{k} x{v:g}" for k, v in PRIOR_ERROR.items()) + ")",
+                ["parameter", "identified", "truth", "error %", "CR %"], rows)
+    phys_rows = []
+    for name, entry in res.physical.items():
+        base = name.split("_from_")[0]
+        truth = res.physical_truth.get(base)
+        phys_rows.append([name, _fmt(entry.get("value")), _fmt(entry.get("sigma", entry.get("std"))),
+                          _fmt(truth)])
+    if phys_rows:
+        print_table("physical parameters recovered", ["name", "value", "1-sigma", "truth"], phys_rows)
+    pairs = ", ".join(f"{k} {v:.1f}" for k, v in res.cost_per_pair.items())
+    console.print(f"CIFER cost J_ave = {res.J_ave:.1f} (guideline <= 100, <= 50 excellent); per pair: {pairs}")
+    for method in ("frequency", "time"):
+        g = res.gust.get(method)
+        if g:
+            console.print(f"E' from the gust test ({method} method): {100 * g['relative_error_vs_truth']:.1f} % "
+                          f"relative error vs truth; held-out gust TIC {_fmt(g.get('holdout_tic_mean'), 3)}")
+    v = res.verification
+    if v:
+        tics = ", ".join(f"{k} {t:.2f}" for k, t in v["tic"].items())
+        console.print(f"verification on doublets: mean TIC {v['tic_mean']:.3f} (limit {v['tic_limit']}); {tics}")
+    s = res.synthesis
+    if s:
+        console.print("H-infinity: " + ", ".join(f"{k} = {_fmt(val, 6)}" for k, val in s.items()))
+    summary = res.validation.get("summary") if isinstance(res.validation, dict) else None
+    if summary:
+        console.print(summary if isinstance(summary, str) else str(summary))
+    console.print(f"report: {res.paths.get('report_html')} (Markdown: {res.paths.get('report_md')})")
+    console.print("stage times: " + ", ".join(f"{k} {t:.1f} s" for k, t in res.timings_s.items()))
+
+
+@click.command()
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="heliid-demo", show_default=True,
+              help="Folder for logs, flight folders, MODEL.json, controllers, validation results and the report.")
+@click.option("--quick", is_flag=True, help="Short flights and campaigns (under a minute; used by the tests).")
+@click.option("--seed", type=int, default=7, show_default=True, help="Seed of every simulated flight.")
+@user_errors
+def demo(out_dir: str, quick: bool, seed: int) -> None:
+    """Run the whole workbench on the built-in helicopter (the paper's Table 1).
+
+    Flies the flight-test programme in the simulator (sweeps on all axes with the stabilizer, a fan
+    gust-injection test, doublets, a low hover), writes onboard SD-card logs, imports them, identifies the
+    model (frequency domain, E' from the gust test, verification), synthesizes the H-infinity controller
+    and the LQR / PID baselines, validates them on the paper's scenario and writes the report.
+    """
+    from heliid.demo import run_demo
+
+    t_start = time.perf_counter()
+    current = {"stage": None}
+
+    def progress(stage: str, fraction: float) -> None:
+        if stage != current["stage"]:
+            current["stage"] = stage
+            err_console.print(f"[bold]{stage}[/bold] ...", markup=True)
+
+    res = run_demo(out_dir, quick=quick, seed=seed, progress=progress)
+    _print_summary(res)
+    console.print(f"demo finished in {time.perf_counter() - t_start:.1f} s; everything is in {out_dir}/")
