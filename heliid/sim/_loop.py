@@ -156,9 +156,17 @@ def _check_failure(x, t, fcfg, status):
     return False
 
 
+# carry (the loop's state between chunks of one flight): float and integer layouts
+CF_X, CF_K1, CF_U, CF_W0, CF_MEAS = 0, N_STATE, 2 * N_STATE, 2 * N_STATE + 4, 2 * N_STATE + 7
+N_CARRY_F = CF_MEAS + N_MEAS
+N_CARRY_I = 10  # next ticks imu, att, gps, anem, truth, ctrl; next ring writes imu, att, gps, anem
+
+
 def _flight_kernel_py(x0, pvec, rhs, step_fn, cstate, cparams, icfg, fcfg, exc, ref, wind,
                       nz_imu, nz_att, nz_gps, nz_anem,
-                      log_imu, log_att, log_gps, log_act, log_anem, log_truth, log_ctrl, counts, status):
+                      log_imu, log_att, log_gps, log_act, log_anem, log_truth, log_ctrl, counts, status,
+                      carry_f, carry_i, ring, k_start, k_end):
+    """Integration steps k_start <= k < k_end; the loop state lives in carry_f, carry_i, ring, cstate."""
     dt = fcfg[F_DT]
     g = fcfg[F_G]
     n_steps = icfg[I_NSTEPS]
@@ -166,39 +174,47 @@ def _flight_kernel_py(x0, pvec, rhs, step_fn, cstate, cparams, icfg, fcfg, exc, 
     n_clog = icfg[I_NCTRL_LOG]
     nx = x0.shape[0]
 
-    x = x0.copy()
+    x = carry_f[CF_X:CF_X + N_STATE]
+    k1 = carry_f[CF_K1:CF_K1 + N_STATE]
+    u = carry_f[CF_U:CF_U + 4]
+    w0 = carry_f[CF_W0:CF_W0 + 3]
+    meas = carry_f[CF_MEAS:CF_MEAS + N_MEAS]
     xt = np.empty(nx)
-    k1 = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
     k4 = np.empty(nx)
-    u = np.zeros(4)
     uc = np.zeros(4)
     ex = np.zeros(4)
-    w0 = np.zeros(3)
     wh = np.zeros(3)
     w1 = np.zeros(3)
-    meas = np.zeros(N_MEAS)
     refk = np.zeros(10)
-    ring = np.zeros((L, N_RING))
-    for i in range(7):
-        counts[i] = 0
-    status[0] = FAIL_NONE
-    status[1] = math.nan
-    status[2] = math.nan
-
-    _interp_row(wind, fcfg[F_WIND_DT], 0.0, w0, False)
-    # until the first controller tick (k = 0) the actuators hold the plant's servo positions
-    for i in range(4):
-        u[i] = x[15 + i]
-    rhs(x, u, w0, pvec, k1)
-
-    # next step at which each group samples (ticks) and at which the ring must hold the truth it will read
-    n_imu, n_att, n_gps, n_anem, n_truth, n_ctrl = 0, 0, 0, 0, 0, 0
     e_imu, e_att, e_gps, e_anem = icfg[I_IMU], icfg[I_ATT], icfg[I_GPS], icfg[I_ANEM]
     l_imu, l_att, l_gps, l_anem = icfg[I_LAT_IMU], icfg[I_LAT_ATT], icfg[I_LAT_GPS], icfg[I_LAT_ANEM]
-    w_imu, w_att, w_gps, w_anem = -l_imu, -l_att, -l_gps, -l_anem
-    for k in range(n_steps):
+    if k_start == 0:
+        for i in range(7):
+            counts[i] = 0
+        status[0] = FAIL_NONE
+        status[1] = math.nan
+        status[2] = math.nan
+        for j in range(nx):
+            x[j] = x0[j]
+        for j in range(N_MEAS):
+            meas[j] = 0.0
+        _interp_row(wind, fcfg[F_WIND_DT], 0.0, w0, False)
+        # until the first controller tick (k = 0) the actuators hold the plant's servo positions
+        for i in range(4):
+            u[i] = x[15 + i]
+        rhs(x, u, w0, pvec, k1)
+        # next step at which each group samples (ticks) and at which the ring must hold the truth it will read
+        for i in range(6):
+            carry_i[i] = 0
+        carry_i[6], carry_i[7], carry_i[8], carry_i[9] = -l_imu, -l_att, -l_gps, -l_anem
+    if status[0] != FAIL_NONE:
+        return
+    n_imu, n_att, n_gps, n_anem = carry_i[0], carry_i[1], carry_i[2], carry_i[3]
+    n_truth, n_ctrl = carry_i[4], carry_i[5]
+    w_imu, w_att, w_gps, w_anem = carry_i[6], carry_i[7], carry_i[8], carry_i[9]
+    for k in range(k_start, min(k_end, n_steps)):
         t = k * dt
         # --- truth into the ring only at steps some sensor (or the truth log) will read ---
         need = k == 0 or k == n_truth
@@ -330,30 +346,34 @@ def _flight_kernel_py(x0, pvec, rhs, step_fn, cstate, cparams, icfg, fcfg, exc, 
         for j in range(3):
             w0[j] = w1[j]
         rhs(x, u, w0, pvec, k1)  # first stage of the next step (reused: u and wind unchanged)
-    return
+    carry_i[0], carry_i[1], carry_i[2], carry_i[3] = n_imu, n_att, n_gps, n_anem
+    carry_i[4], carry_i[5] = n_truth, n_ctrl
+    carry_i[6], carry_i[7], carry_i[8], carry_i[9] = w_imu, w_att, w_gps, w_anem
 
 
 _FLIGHT_SIG = types.void(
     _a1, _a1, RHS_FUNCTION_TYPE, STEP_FUNCTION_TYPE, _a1, _a1, _i1, _a1, _a2, _a2, _a2,
     _a2, _a2, _a2, _a2,
     _a2, _a2, _a2, _a2, _a2, _a2, _a2, _i1, _a1,
+    _a1, _i1, _a2, types.int64, types.int64,
 )
 
 
 def _batch_kernel_py(X0, P, rhs, step_fn, CS, CP, ICFG, FCFG, EXC, REF, WIND,
                      NZ_IMU, NZ_ATT, NZ_GPS, NZ_ANEM,
-                     L_IMU, L_ATT, L_GPS, L_ACT, L_ANEM, L_TRUTH, L_CTRL, COUNTS, STATUS):
+                     L_IMU, L_ATT, L_GPS, L_ACT, L_ANEM, L_TRUTH, L_CTRL, COUNTS, STATUS, CARRY_F, CARRY_I, RING):
     for b in prange(X0.shape[0]):
         _flight_compiled(X0[b], P[b], rhs, step_fn, CS[b], CP[b], ICFG[b], FCFG[b], EXC[b], REF[b], WIND[b],
                          NZ_IMU[b], NZ_ATT[b], NZ_GPS[b], NZ_ANEM[b],
                          L_IMU[b], L_ATT[b], L_GPS[b], L_ACT[b], L_ANEM[b], L_TRUTH[b], L_CTRL[b],
-                         COUNTS[b], STATUS[b])
+                         COUNTS[b], STATUS[b], CARRY_F[b], CARRY_I[b], RING[b], 0, ICFG[b, I_NSTEPS])
 
 
 _BATCH_SIG = types.void(
     _a2, _a2, RHS_FUNCTION_TYPE, STEP_FUNCTION_TYPE, _a2, _a2, _i2, _a2, _a3, _a3, _a3,
     _a3, _a3, _a3, _a3,
     _a3, _a3, _a3, _a3, _a3, _a3, _a3, _i2, _a2,
+    _a2, _i2, _a3,
 )
 
 _flight_compiled = njit(_FLIGHT_SIG, cache=True)(_flight_kernel_py)

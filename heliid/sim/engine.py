@@ -195,12 +195,25 @@ def _collect(logs, counts, status, has_anem, n_clog) -> RawFlight:
     )
 
 
-def _run_one(s: FlightSetup, p: _Prepared) -> RawFlight:
+def _run_one(s: FlightSetup, p: _Prepared, progress: Callable[[float], None] | None = None,
+             chunk_steps: int = 20000) -> RawFlight:
+    """One flight; with a progress callback it runs in chunks of chunk_steps integration steps."""
     logs = [np.zeros(p.shapes[k]) for k in ("imu", "att", "gps", "act", "anem", "truth", "ctrl")]
     counts = np.zeros(7, dtype=np.int64)
     status = np.zeros(3)
-    L.flight_kernel()(p.x0, p.pvec, s.rhs, step_function_of(s.controller), p.cstate, p.cparams, p.icfg, p.fcfg,
-                      p.exc, p.ref, p.wind, *p.noise, *logs, counts, status)
+    carry_f = np.zeros(L.N_CARRY_F)
+    carry_i = np.zeros(L.N_CARRY_I, dtype=np.int64)
+    ring = np.zeros((int(p.icfg[L.I_RING]), L.N_RING))
+    n_steps = int(p.icfg[L.I_NSTEPS])
+    step = n_steps if progress is None else max(int(chunk_steps), 1)
+    kernel, fn = L.flight_kernel(), step_function_of(s.controller)
+    for k0 in range(0, n_steps, step):
+        kernel(p.x0, p.pvec, s.rhs, fn, p.cstate, p.cparams, p.icfg, p.fcfg, p.exc, p.ref, p.wind, *p.noise, *logs,
+               counts, status, carry_f, carry_i, ring, k0, min(k0 + step, n_steps))
+        if progress is not None:
+            progress(min(k0 + step, n_steps) / n_steps)
+        if status[0] != L.FAIL_NONE:
+            break
     return _collect(logs, counts, status, s.anemometer, p.n_clog)
 
 
@@ -223,9 +236,9 @@ def _stack_grid(arrays):
     return out
 
 
-def _run_group(setups: list[FlightSetup], preps: list[_Prepared]) -> list[RawFlight]:
+def _run_group(setups: list[FlightSetup], preps: list[_Prepared], progress=None) -> list[RawFlight]:
     if len(setups) == 1:
-        return [_run_one(setups[0], preps[0])]
+        return [_run_one(setups[0], preps[0], progress)]
     X0 = _stack([p.x0 for p in preps])
     P = _stack([p.pvec for p in preps])
     CS = _stack([p.cstate for p in preps])
@@ -244,9 +257,12 @@ def _run_group(setups: list[FlightSetup], preps: list[_Prepared]) -> list[RawFli
         LOGS.append(np.zeros((len(preps), rows, cols)))
     COUNTS = np.zeros((len(preps), 7), dtype=np.int64)
     STATUS = np.zeros((len(preps), 3))
+    CARRY_F = np.zeros((len(preps), L.N_CARRY_F))
+    CARRY_I = np.zeros((len(preps), L.N_CARRY_I), dtype=np.int64)
+    RING = np.zeros((len(preps), max(int(p.icfg[L.I_RING]) for p in preps), L.N_RING))
     s0 = setups[0]
     L.batch_kernel()(X0, P, s0.rhs, step_function_of(s0.controller), CS, CP, ICFG, FCFG, EXC, REF, WIND, *NZ, *LOGS,
-                     COUNTS, STATUS)
+                     COUNTS, STATUS, CARRY_F, CARRY_I, RING)
     out = []
     for b, (s, p) in enumerate(zip(setups, preps)):
         logs = [LOGS[i][b, :, : p.shapes[k][1]].copy() for i, k in enumerate(keys)]
@@ -263,12 +279,16 @@ def run_setups(setups: list[FlightSetup], progress: Callable[[float], None] | No
     for i, s in enumerate(setups):
         groups.setdefault((id(s.rhs), id(step_function_of(s.controller))), []).append(i)
     done = 0
+    n = len(setups)
     for idx in groups.values():
         for j in range(0, len(idx), chunk):
             part = idx[j: j + chunk]
-            for i, r in zip(part, _run_group([setups[i] for i in part], [preps[i] for i in part])):
+            sub = None
+            if progress is not None and len(part) == 1:
+                sub = (lambda d: (lambda f: progress((d + f) / n)))(done)
+            for i, r in zip(part, _run_group([setups[i] for i in part], [preps[i] for i in part], sub)):
                 results[i] = r
             done += len(part)
             if progress is not None:
-                progress(done / len(setups))
+                progress(done / n)
     return results  # type: ignore[return-value]

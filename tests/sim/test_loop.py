@@ -117,3 +117,18 @@ def test_ground_impact_reported_not_raised():
     # falls 4.8 m to the skids: t = sqrt(2 * 4.8 / g)
     assert r.failure["time"] == pytest.approx(math.sqrt(2 * 4.78 / 9.81), abs=0.01)
     assert r.truth[-1, 0] <= r.failure["time"]
+
+
+def test_chunked_run_with_progress_equals_one_piece():
+    from heliid.sim.engine import _Prepared, _run_one
+
+    s = _setup(controller=_Counter(), duration=3.0, seed=4)
+    whole = run_setups([s])[0]
+    seen = []
+    chunked = _run_one(s, _Prepared(s), progress=seen.append, chunk_steps=777)
+    for name in ("imu", "attitude", "gps", "actuators", "truth", "controller"):
+        np.testing.assert_array_equal(getattr(whole, name), getattr(chunked, name))
+    assert seen == sorted(seen) and seen[-1] == 1.0 and len(seen) == 4
+    via_api = []
+    run_setups([s], progress=via_api.append)
+    assert via_api[-1] == 1.0 and len(via_api) >= 2
