@@ -32,7 +32,7 @@ def _fmt(v) -> str:
 
 
 @click.command(name="identify")
-@click.argument("flights", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False))
+@click.argument("flights", nargs=-1, required=True, type=click.Path())
 @click.option("--method", type=click.Choice(["freq", "time", "gust", "verify"]), default="freq", show_default=True,
               help="freq: CIFER-style frequency domain; time/gust/verify: time-domain stage.")
 @click.option("--structure", default="paper9", show_default=True, help="Model structure: paper9 or hover.")
@@ -68,16 +68,19 @@ def identify(flights, method, structure, out, segments, pairs, free, params_file
         return fn(**kwargs)
 
     from heliid.ident.freq import identify_freq
+    from heliid.ident.structures import STRUCTURES
     from heliid.logs.flight import read_flight
 
+    if structure not in STRUCTURES:
+        raise HeliidError(f"--structure {structure!r}: unknown model structure (known: {', '.join(STRUCTURES)})")
     params = None
     if params_file:
         from heliid.model import HelicopterParams
 
         params = HelicopterParams.from_file(params_file)
-    fl = [read_flight(f) for f in flights]
-    for f, path in zip(fl, flights):
-        f.meta.setdefault("source", str(Path(path).resolve()))
+    fl = [str(Path(f).resolve()) for f in flights]
+    for f in fl:
+        read_flight(f, tables=[])  # fail fast, one line, on a path that is not a flight folder
     with progress_bar("identifying", total=1.0) as advance:
         done = [0.0]
 

@@ -55,9 +55,13 @@ class FreqIdentResult:
 def find_sweeps(flight, inputs: Sequence[str] = INPUTS, min_length_s: float = 15.0) -> list[dict[str, Any]]:
     """The flight's sweep segments: its ``kind == "sweep"`` markers, else detected on the actuators.
 
-    Detection: per input, the 4 s moving rms of the signal minus its 2 s moving mean; a sweep is a span
-    of at least ``min_length_s`` where it exceeds a quarter of its maximum and three times its median.
+    Detection: per input, the 4 s moving rms of the signal band-passed to 0.1-2 Hz (where a sweep spends
+    most of its time and the stabilizer's noise-driven activity is small); a sweep is a span of at least
+    ``min_length_s`` where it exceeds 0.3 of its maximum and 1.5 times its median. Inputs the stabilizer
+    fights hard (collective with a height hold) may go undetected: mark sweeps in the log where possible.
     """
+    from scipy import signal
+
     marked = [dict(s) for s in flight.segments if s.get("kind") == "sweep"]
     if marked:
         return marked
@@ -66,18 +70,21 @@ def find_sweeps(flight, inputs: Sequence[str] = INPUTS, min_length_s: float = 15
     if len(t) < 10:
         return []
     dt = float(np.median(np.diff(t)))
+    n4 = max(1, int(4.0 / dt))
+    if len(t) < 3 * n4 or 2.0 >= 0.5 / dt:
+        return []
+    sos = signal.butter(2, [0.1, 2.0], btype="bandpass", fs=1.0 / dt, output="sos")
     out = []
     for name in inputs:
         if name not in df.columns:
             continue
         x = df[name].to_numpy(dtype=float)
         x = np.nan_to_num(x - np.nanmean(x))
-        n2, n4 = max(1, int(2.0 / dt)), max(1, int(4.0 / dt))
-        hp = x - np.convolve(x, np.ones(n2) / n2, mode="same")
-        rms = np.sqrt(np.convolve(hp**2, np.ones(n4) / n4, mode="same"))
+        bp = signal.sosfiltfilt(sos, x)
+        rms = np.sqrt(np.convolve(bp**2, np.ones(n4) / n4, mode="same"))
         if rms.max() <= 0:
             continue
-        on = rms > max(0.25 * rms.max(), 3.0 * np.median(rms))
+        on = rms > max(0.3 * rms.max(), 1.5 * np.median(rms))
         edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
         for a, b in zip(edges[::2], edges[1::2]):
             if (b - a) * dt >= min_length_s:
@@ -134,7 +141,9 @@ def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[st
                     raise IdentificationError(f"segment {sel!r}: no sweep of that axis in the flights")
                 chosen.extend(hits)
     if not chosen:
-        raise IdentificationError("no sweep segments: the flights have no sweep markers and none were detected")
+        names = ", ".join(src for src, _ in fl)
+        raise IdentificationError(f"{names}: no sweep segments (no sweep markers in the log and none detected on "
+                                  "the actuator channels)")
     records, desc = [], []
     for k, seg in chosen:
         src, f = fl[k]

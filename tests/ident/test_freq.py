@@ -1,0 +1,141 @@
+"""identify_freq end to end on a short simulated sweep flight (known truth from linearize()), and the
+MODEL.json it writes: round trip through load_model, control.StateSpace, covariance sampling."""
+
+import numpy as np
+import pytest
+
+from heliid.ident import FRF, IdentifiedModel, find_sweeps, identify_freq, load_model
+from heliid.ident.structures import paper9
+
+ROTOR = ("L_b", "M_a", "inv_tau", "B_lat", "A_lon")
+
+
+def sweep_flight(seed=1, per_axis_s=30.0):
+    """About 2 minutes: Tischler sweeps 0.2-5 Hz on all four axes, stabilizer on, default sensor noise."""
+    from heliid.model import HelicopterParams
+    from heliid.sim import simulate
+    from heliid.sim.manoeuvres import tischler_sweep
+
+    p = HelicopterParams.paper()
+    man = tischler_sweep(axis="all", f_min_hz=0.2, f_max_hz=5.0, duration_s=per_axis_s)
+    res = simulate(p, man, seed=seed, dt=2.5e-3)
+    assert not res.failed, res.failure
+    return p, res.to_flight()
+
+
+@pytest.fixture(scope="module")
+def identified():
+    from heliid.model import linearize, trim
+    from heliid.sim.manoeuvres import SWEEP_HEIGHT_M
+
+    p, flight = sweep_flight()
+    r9 = linearize(p, trim(p, height=SWEEP_HEIGHT_M)).reduce("paper9")
+    truth = {q.name: q.value for q in paper9(linear=r9, params=p).params}
+    return p, flight, truth, identify_freq([flight], "paper9", params=p, truth=truth)
+
+
+def test_sweeps_found_from_markers(identified):
+    _, flight, _, res = identified
+    assert [d["axis"] for d in res.records] == ["lat", "lon", "ped", "col"]
+    assert [(d["t_start"], d["t_end"]) for d in res.records] == [
+        (s["t_start"], s["t_end"]) for s in flight.segments if s["kind"] == "sweep"]
+
+
+def test_sweep_detection_without_markers():
+    """Unmarked log: a chirp on delta_lon over actuator noise is found on that axis, in its span."""
+    import pandas as pd
+
+    from heliid.logs.flight import Flight
+
+    rng = np.random.default_rng(0)
+    dt = 0.01
+    t = np.arange(0, 90, dt)
+    cols = {"time": t}
+    for k, n in enumerate(["delta_lat", "delta_lon", "delta_ped", "delta_col"]):
+        cols[n] = 0.05 * k + 0.003 * rng.standard_normal(len(t))
+    on = (t >= 20) & (t < 60)
+    tt = t[on] - 20
+    f = 0.2 * (3.0 / 0.2) ** (tt / 40)  # exponential 0.2 -> 3 Hz
+    cols["delta_lon"][on] += 0.02 * np.sin(2 * np.pi * np.cumsum(f) * dt)
+    fl = Flight({"uniform": pd.DataFrame(cols)}, {}, [])
+    found = find_sweeps(fl)
+    assert [d["axis"] for d in found] == ["lon"]
+    assert 18 <= found[0]["t_start"] <= 23 and 50 <= found[0]["t_end"] <= 62 and found[0]["detected"]
+    assert find_sweeps(Flight({"uniform": pd.DataFrame({k: (v if k == "time" else v * 0 + 0.1)
+                                                         for k, v in cols.items()})}, {}, [])) == []
+
+
+def test_rotor_parameters_recovered(identified):
+    _, _, truth, res = identified
+    rows = {r["name"]: r for r in res.model.parameters}
+    for name in ROTOR:
+        r = rows[name]
+        assert r["free"], name
+        err = abs(r["value"] - truth[name])
+        assert err <= 3 * r["cr"], (name, r["value"], truth[name], r["cr"])
+        assert err <= 0.10 * abs(truth[name]), (name, r["value"], truth[name])
+    # the reduction leaves only acceptable parameters
+    free = [r for r in res.model.parameters if r["free"]]
+    assert all(r["cr_percent"] <= 20 and r["insensitivity_percent"] <= 10 for r in free)
+    log = res.log
+    assert log[0]["dropped"] is None and all(e["dropped"] for e in log[1:])
+    assert res.fit.J_ave <= log[0]["J_ave"] * 5  # dropping parameters may cost some fit, not a collapse
+
+
+def test_fitted_response_is_the_model_response(identified):
+    _, _, _, res = identified
+    m = res.model
+    w = res.frf.freq_rad_s
+    A, B, C, D = m.A, m.B, m.C, m.D
+    X = np.linalg.solve(1j * w[:, None, None] * np.eye(len(A))[None] - A[None],
+                        np.broadcast_to(B, (len(w),) + B.shape).astype(complex))
+    T = C[None] @ X + D[None]
+    tau = np.array([m.input_delay_s[u] for u in m.inputs])
+    s = res.fit.structure
+    T = T * np.exp(-1j * np.outer(w, tau))[:, None, :] * s.actuator_response(w)[:, None, :]
+    rows = [m.outputs.index(o) for o in res.frf.outputs]
+    np.testing.assert_allclose(res.fit.response(), T[:, rows, :], rtol=1e-8, atol=1e-12)
+
+
+def test_model_json_round_trip_and_sampling(identified, tmp_path):
+    _, _, _, res = identified
+    path = res.model.save(tmp_path / "MODEL.json")
+    m = load_model(path)
+    assert isinstance(m, IdentifiedModel) and m.structure == "paper9" and m.source == "identified"
+    for k in ("A", "B", "C", "D"):
+        np.testing.assert_array_equal(getattr(m, k), getattr(res.model, k))
+    assert m.states == res.model.states and m.inputs == res.model.inputs
+    assert m.input_delay_s == res.model.input_delay_s
+    assert [p["name"] for p in m.parameters] == [p["name"] for p in res.model.parameters]
+    frf = FRF.from_dict(m.extra["frf"])
+    np.testing.assert_allclose(frf.response, res.frf.response)
+    assert m.extra["provenance"]["settings"]["structure"] == "paper9"
+    assert {p["output"] + "/" + p["input"] for p in m.extra["fit"]["pairs"]} == set(res.fit.cost)
+    sys = m.to_statespace()
+    np.testing.assert_allclose(sys.A, m.A)
+    # sampling: the covariance-drawn entries have the stated mean and covariance
+    names = m.covariance["names"]
+    cov = np.asarray(m.covariance["matrix"])
+    draws = m.sample(4000, rng=7)
+    vals = {p["name"]: p["value"] for p in m.parameters}
+    # one entry per parameter (the first in parameter_map) recovers the parameter draw
+    first = {}
+    for e in m.parameter_map:
+        first.setdefault(e["parameter"], e)
+    got = np.array([[getattr(d, first[n]["matrix"])[first[n]["row"], first[n]["col"]] for n in names
+                     if n in first] for d in draws])
+    keep = [k for k, n in enumerate(names) if n in first]
+    base = np.array([getattr(m, first[names[k]]["matrix"])[first[names[k]]["row"], first[names[k]]["col"]]
+                     for k in keep])
+    scale = np.array([first[names[k]]["scale"] for k in keep])
+    theta = (got - base) / scale + np.array([vals[names[k]] for k in keep])
+    sd = np.sqrt(np.diag(cov)[keep])
+    assert np.all(np.abs(theta.mean(axis=0) - np.array([vals[names[k]] for k in keep])) < 4 * sd / np.sqrt(4000))
+    np.testing.assert_allclose(theta.std(axis=0), sd, rtol=0.06)
+    # entries no free parameter occupies do not move
+    moving = np.zeros(m.A.shape, bool)
+    for e in m.parameter_map:
+        if e["matrix"] == "A" and e["parameter"] in names:
+            moving[e["row"], e["col"]] = True
+    assert all(np.array_equal(d.A[~moving], m.A[~moving]) for d in draws[:20])
+    assert np.std([d.A[moving] for d in draws[:50]], axis=0).min() > 0

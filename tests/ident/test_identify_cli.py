@@ -1,0 +1,83 @@
+"""`heliid identify --method freq` end to end on a short simulated sweep flight; bad inputs exit 2 with one line."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from heliid.cli.main import cli
+from heliid.ident import load_model
+from heliid.logs import write_flight
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    from heliid.model import HelicopterParams
+    from heliid.sim import simulate
+    from heliid.sim.manoeuvres import hover, tischler_sweep
+
+    p = HelicopterParams.paper()
+    root = tmp_path_factory.mktemp("flights")
+    res = simulate(p, tischler_sweep(axis="all", f_min_hz=0.2, f_max_hz=5.0, duration_s=30.0), seed=4, dt=2.5e-3)
+    assert not res.failed
+    sweep = write_flight(res.to_flight(), root / "sweep")
+    calm = simulate(p, hover(duration_s=20.0), seed=5, dt=2.5e-3)
+    assert not calm.failed
+    fl = calm.to_flight()
+    fl.segments = [s for s in fl.segments if s.get("kind") != "sweep"]
+    return sweep, write_flight(fl, root / "hover")
+
+
+def test_identify_writes_model_tables_and_figures(flights, tmp_path):
+    sweep, _ = flights
+    out, figs = tmp_path / "MODEL.json", tmp_path / "figs"
+    r = CliRunner().invoke(cli, ["identify", str(sweep), "--method", "freq", "--structure", "paper9",
+                                 "--out", str(out), "--plots", str(figs)])
+    assert r.exit_code == 0, r.output
+    m = load_model(out)
+    assert m.structure == "paper9" and m.source == "identified"
+    assert np.all(np.isfinite(m.A)) and m.A.shape == (len(m.states), len(m.states))
+    # the printed tables carry every parameter and every fitted pair's J
+    for p in m.parameters:
+        assert p["name"] in r.output
+    J = m.extra["fit"]["cost"]
+    assert J and all(k in r.output for k in J) and "J_ave" in r.output
+    prov = m.extra["provenance"]
+    assert prov["flights"] == [str(sweep.resolve())]
+    assert [s["axis"] for s in prov["segments"]] == ["lat", "lon", "ped", "col"]
+    pngs = sorted(f.name for f in figs.iterdir())
+    assert "parameters.png" in pngs
+    assert {f"bode_{k.replace('/', '_')}.png" for k in J} <= set(pngs)
+    assert all((figs / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for f in pngs)
+    json.loads(out.read_text())  # plain JSON
+
+
+def _one_line_error(r, *words):
+    assert r.exit_code == 2, r.output
+    assert "Traceback" not in r.output
+    lines = [ln for ln in r.output.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, r.output
+    assert lines[0].startswith("error:")
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+def test_missing_flight(tmp_path):
+    missing = tmp_path / "nope"
+    r = CliRunner().invoke(cli, ["identify", str(missing), "--out", str(tmp_path / "m.json")])
+    _one_line_error(r, str(missing), "not a flight folder")
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_flight_without_sweeps(flights, tmp_path):
+    _, calm = flights
+    r = CliRunner().invoke(cli, ["identify", str(calm), "--out", str(tmp_path / "m.json")])
+    _one_line_error(r, "no sweep segments", str(calm.resolve()))
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_unknown_structure(flights, tmp_path):
+    sweep, _ = flights
+    r = CliRunner().invoke(cli, ["identify", str(sweep), "--structure", "paper7", "--out", str(tmp_path / "m.json")])
+    _one_line_error(r, "paper7", "paper9", "hover")
