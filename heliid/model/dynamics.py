@@ -186,7 +186,8 @@ def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs):  # pragma: no cove
     Ng = 0.0
     Fn_tot = 0.0
     hz = p[P.P_SKID_H]
-    for ix in range(2):
+    reach = p[P.P_SKID_X] + p[P.P_SKID_Y] + hz    # no contact point can be lower than pos_d + reach
+    for ix in range(2 if x[2] + reach > 0.0 else 0):
         rx = p[P.P_SKID_X] if ix == 0 else -p[P.P_SKID_X]
         for iy in range(2):
             ry = p[P.P_SKID_Y] if iy == 0 else -p[P.P_SKID_Y]
