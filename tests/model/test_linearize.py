@@ -135,3 +135,23 @@ def test_unknown_reduction(hover):
     with pytest.raises(ValueError):
         hover[1].reduce("nope")
     assert isinstance(hover[1], LinearModel)
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(speed_n=6.0, psi=0.8), dict(speed_e=4.0, wind_ned=(1.0, -2.0, 0.0))])
+def test_wind_jacobian_is_minus_velocity_jacobian(kw):
+    # wind enters only through the air-relative velocity V - V_wind; with p = q = r = 0 in trim the
+    # Coriolis terms vanish, so below the position rows E' = -A[:, u v w] (independent of the step choice)
+    tp = trim(PAR, **kw)
+    lin = linearize(PAR, tp)
+    np.testing.assert_allclose(lin.E[3:], -lin.A[3:, 3:6], rtol=1e-6, atol=1e-7)
+    assert np.max(np.abs(lin.E[3:])) > 0.1
+
+
+def test_ned_wind_frame_is_rotated_body_frame():
+    from heliid.model import rotation_nb
+
+    tp = trim(PAR, speed_n=3.0, psi=1.1)
+    body, ned = linearize(PAR, tp, wind_frame="body"), linearize(PAR, tp, wind_frame="ned")
+    R = rotation_nb(*tp.x[6:9])
+    np.testing.assert_allclose(ned.E, body.E @ R.T, rtol=1e-6, atol=1e-8)
+    assert ned.disturbances == ["wind_n", "wind_e", "wind_d"]
