@@ -7,6 +7,7 @@ code). A failed flight (crash, divergence, NaN) is an outcome with its time and 
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -63,10 +64,27 @@ def load_flyable(spec: Any, params=None, hover_height_m: float = 0.65):
         try:
             from heliid.control import load_controller
         except ImportError:
-            raise ArtifactError("this heliid has no heliid.control.load_controller to fly a CONTROLLER.json",
-                                path) from None
+            try:  # the module that defines it, before heliid.control exports it
+                from heliid.control.controllers import load_controller
+            except ImportError:
+                raise ArtifactError("this heliid has no heliid.control.load_controller to fly a CONTROLLER.json",
+                                    path) from None
         return load_controller(path)
     raise ArtifactError(f"cannot fly a {type(spec).__name__}: give a Controller, a CONTROLLER.json or 'stabilizer'")
+
+
+def command_offsets(spec: Any) -> dict[str, float]:
+    """Trim roll/pitch (rad) of a state-feedback CONTROLLER.json, whose logged phi_out/theta_out are deviations."""
+    if not isinstance(spec, (str, os.PathLike)) or str(spec) == "stabilizer":
+        return {}
+    try:
+        d = json.loads(Path(spec).read_text(encoding="utf-8"))
+        if d.get("kind") in ("hinf_ppc", "lqr"):
+            x = d["trim"]["x"]
+            return {"phi": float(x["phi"]), "theta": float(x["theta"])}
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return {}
 
 
 def main_hover_phase(phases: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -125,7 +143,7 @@ def fly_scenario(scenario: Scenario | str, controllers: dict[str, Any], params=N
         tabs = res.tables
         phases = phase_metrics(tabs["truth"], tabs["actuators"], ref, tabs.get("controller"),
                                list(sc.manoeuvre.segments), sc.duration_s, res.failure, u_min, u_max,
-                               params.skid_height)
+                               params.skid_height, command_offsets=command_offsets(controllers[name]))
         keep = {k: _decimate(tabs[k], keep_rate_hz) for k in ("truth", "controller") if k in tabs}
         out[name] = FlightOutcome(name, res.failure, phases, _flight_checks(name, res.failure, phases, overrides),
                                   keep, list(sc.manoeuvre.segments))

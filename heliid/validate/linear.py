@@ -48,9 +48,13 @@ class LinearController:
     Ak: np.ndarray | None = None
     Bk: np.ndarray | None = None
     Ck: np.ndarray | None = None
+    Gk: np.ndarray | None = None  # reference into the controller states: xk' = Ak xk + Bk x + Gk r
     kind: str = "state_feedback"
     name: str = "controller"
     gamma: float | None = None  # the H-infinity bound the design claims, if any
+    Cz: np.ndarray | None = None  # the design's performance output z = Cz x + Dz u (eq. 20), if given
+    Dz: np.ndarray | None = None
+    measured: list[str] | None = None  # the states that are sensed (break points); None = every fed-back state
 
     def __post_init__(self) -> None:
         self.F = np.atleast_2d(np.asarray(self.F, dtype=float))
@@ -68,13 +72,56 @@ class LinearController:
         self.Ak = np.zeros((nk, nk)) if self.Ak is None else np.atleast_2d(np.asarray(self.Ak, dtype=float))
         self.Bk = np.zeros((nk, n)) if self.Bk is None else np.asarray(self.Bk, dtype=float).reshape(nk, n)
         self.Ck = np.zeros((m, nk)) if self.Ck is None else np.asarray(self.Ck, dtype=float).reshape(m, nk)
+        nr = 0 if self.G is None else self.G.shape[1]
+        self.Gk = np.zeros((nk, nr)) if self.Gk is None else np.asarray(self.Gk, dtype=float).reshape(nk, nr)
+        if self.Cz is not None:
+            self.Cz = np.atleast_2d(np.asarray(self.Cz, dtype=float))
+            self.Dz = np.atleast_2d(np.asarray(self.Dz, dtype=float))
+            if self.Cz.shape[1] != n or self.Dz.shape != (self.Cz.shape[0], m):
+                raise ArtifactError(f"design weights C {self.Cz.shape} / D {self.Dz.shape} do not fit F {self.F.shape}")
 
     def gain(self, w: np.ndarray) -> np.ndarray:
         """K(jw) = F + Ck (jw - Ak)^-1 Bk, shape (n_w, m, n_x)."""
         return freq.ss_freqresp(self.Ak, self.Bk, self.Ck, self.F, w)
 
+    def reference_gain(self, w: np.ndarray) -> np.ndarray:
+        """G(jw) = G + Ck (jw - Ak)^-1 Gk, shape (n_w, m, n_r)."""
+        return freq.ss_freqresp(self.Ak, self.Gk, self.Ck, self.G, w)
+
+
+def _pid_controller(d: dict[str, Any], source: str) -> LinearController:
+    """The PID baseline's inner attitude loops as a LinearController (heliid.control's pid_step).
+
+    roll/pitch: rate command kp_att (att_cmd - att); delta = kp_rate e_rate + ki_rate int(e_rate);
+    yaw: delta_ped = ped_per_rate kp_yaw (psi_cmd - psi). Outer (velocity/position) loops excluded.
+    """
+    g = d["pid"]
+    kpr, kir, kpa = (np.asarray(g[k], dtype=float) for k in ("kp_rate", "ki_rate", "kp_att"))
+    kpy, ppr = float(g["kp_yaw"]), float(g["ped_per_rate"])
+    states = ["phi", "theta", "p", "q", "psi"]
+    F = np.zeros((3, 5))
+    F[0, 0], F[0, 2] = -kpr[0] * kpa[0], -kpr[0]
+    F[1, 1], F[1, 3] = -kpr[1] * kpa[1], -kpr[1]
+    F[2, 4] = -ppr * kpy
+    G = np.zeros((3, 3))
+    G[0, 0], G[1, 1], G[2, 2] = kpr[0] * kpa[0], kpr[1] * kpa[1], ppr * kpy
+    Bk = np.zeros((2, 5))
+    Bk[0, 0], Bk[0, 2], Bk[1, 1], Bk[1, 3] = -kpa[0], -1.0, -kpa[1], -1.0
+    Gk = np.zeros((2, 3))
+    Gk[0, 0], Gk[1, 1] = kpa[0], kpa[1]
+    Ck = np.zeros((3, 2))
+    Ck[0, 0], Ck[1, 1] = kir[0], kir[1]
+    return LinearController(F=F, states=states, inputs=["delta_lat", "delta_lon", "delta_ped"], G=G,
+                            references=["phi", "theta", "psi"], Ak=np.zeros((2, 2)), Bk=Bk, Ck=Ck, Gk=Gk,
+                            kind="pid", name=str(d.get("name") or "pid"))
+
 
 def _from_mapping(d: dict[str, Any], source: str = "controller") -> LinearController:
+    """From CONTROLLER.json content: F (m x n on ``states``; rows are the first m ``inputs``), G on
+    ``tracked``/``references``, gamma = ``gamma.gamma`` for H-infinity designs, design weights C, D;
+    a PID (``pid`` gains) becomes its inner attitude loops with rate integrators."""
+    if "F" not in d and isinstance(d.get("pid"), dict):
+        return _pid_controller(d, source)
     if "F" not in d:
         raise ArtifactError("controller has no state-feedback matrix F", source)
     F = np.atleast_2d(np.asarray(d["F"], dtype=float))
@@ -82,13 +129,22 @@ def _from_mapping(d: dict[str, Any], source: str = "controller") -> LinearContro
     inputs = list(d.get("inputs") or d.get("control_inputs") or [])
     if not states or not inputs:
         raise ArtifactError("controller does not name the states and inputs of F", source)
+    if len(inputs) > F.shape[0]:  # attitude design on the first inputs; collective comes from the outer loop
+        inputs = inputs[:F.shape[0]]
+    gam = d.get("gamma")
+    if isinstance(gam, dict):
+        gam = gam.get("gamma", gam.get("design"))
+    w = d.get("weights") or {}
     lin = d.get("linear") or {}
     return LinearController(
-        F=F, states=states, inputs=inputs, G=d.get("G"), references=list(d.get("references") or []),
+        F=F, states=states, inputs=inputs, G=d.get("G"),
+        references=list(d.get("tracked") or d.get("references") or []),
         Ak=lin.get("Ak", d.get("Ak")), Bk=lin.get("Bk", d.get("Bk")), Ck=lin.get("Ck", d.get("Ck")),
-        kind=str(d.get("kind", "state_feedback")), name=str(d.get("name") or d.get("kind") or "controller"),
-        gamma=(None if d.get("gamma") is None else float(d["gamma"] if not isinstance(d["gamma"], dict)
-                                                          else d["gamma"].get("design", math.nan))))
+        Gk=lin.get("Gk"), kind=str(d.get("kind", "state_feedback")),
+        name=str(d.get("name") or d.get("kind") or "controller"),
+        gamma=None if gam is None else float(gam),
+        Cz=w.get("C") if "C" in w and "D" in w else None, Dz=w.get("D") if "C" in w and "D" in w else None,
+        measured=list((d.get("observer") or {}).get("measured") or []) or None)
 
 
 def as_linear_controller(obj: Any) -> LinearController:
@@ -105,9 +161,8 @@ def as_linear_controller(obj: Any) -> LinearController:
             raise ArtifactError(f"not a JSON controller file ({exc})", path) from None
         if not isinstance(d, dict):
             raise ArtifactError("not a controller file (top level is not an object)", path)
-        inner = d.get("attitude") if isinstance(d.get("attitude"), dict) and "F" in d["attitude"] else d
         try:
-            lc = _from_mapping({**d, **inner}, str(path))
+            lc = _from_mapping(d, str(path))
         except ArtifactError as exc:
             raise ArtifactError(exc.message, path) from None
         return lc
@@ -192,7 +247,7 @@ def closed_loop(A, B, E, ctrl: LinearController, mp: _Map, pade_order: int = 2):
     A_cl = np.concatenate([top, mid, bot], -2)
     B_ref = None
     if ctrl.G is not None:
-        B_ref = np.concatenate([Bs @ (Dd @ ctrl.G), bc(Bd @ ctrl.G), bc(np.zeros((nk, ctrl.G.shape[1])))], -2)
+        B_ref = np.concatenate([Bs @ (Dd @ ctrl.G), bc(Bd @ ctrl.G), bc(ctrl.Gk)], -2)
     E_cl = None
     if E is not None:
         E = np.asarray(E, dtype=float)
@@ -216,6 +271,8 @@ def loop_responses(A, B, ctrl: LinearController, mp: _Map, w, full: bool = True)
     P = P * freq.delay_factors(w, mp.delays)[:, None, :]
     K = ctrl.gain(w)  # (n_w, m, n_c)
     used = np.flatnonzero((np.abs(ctrl.F).sum(0) + np.abs(ctrl.Bk).sum(0)) > 0)
+    if ctrl.measured is not None:
+        used = np.array([i for i in used if ctrl.states[i] in ctrl.measured], dtype=int)
     Ps = P[..., :, mp.sel_x[used], :]  # (..., n_w, n_s, m)
     Ks = K[..., :, used]  # (n_w, m, n_s)
     M_u = K @ P[..., :, mp.sel_x, :]
@@ -316,10 +373,13 @@ def linear_analysis(model, controller, w: np.ndarray | None = None, overrides: d
         dm["sensitivity_peak_db"] = _f(sens["peak_db"])
         disk[where] = dm
         checks.append(check("disk_gain_margin_db", dm["disk_gm_db"], f"{label} multiloop {where}", overrides))
-        checks.append(check("sensitivity_peak_db", dm["sensitivity_peak_db"], f"{label} multiloop {where}",
-                            overrides))
-    # H-infinity norm from wind to attitudes and rates
-    hinf: dict[str, Any] = {"outputs": [], "value": None, "w_peak": None, "design_gamma": ctrl.gamma}
+        if where == "actuator":  # same units at every actuator; at the sensors sigma(S) depends on the units
+            checks.append(check("sensitivity_peak_db", dm["sensitivity_peak_db"], f"{label} multiloop {where}",
+                                overrides))
+    # H-infinity norms: the design's own channel z = C x + D u (eq. 21) against the gamma it claims, and
+    # wind -> attitudes and rates (reported; limit only if the caller gives one)
+    hinf: dict[str, Any] = {"outputs": [], "value": None, "w_peak": None, "design_gamma": ctrl.gamma,
+                            "design_channel": None}
     zs = [s for s in ATTITUDE_STATES + RATE_STATES if s in model.states]
     if E_cl is not None and zs:
         Cz = np.zeros((len(zs), A_cl.shape[0]))
@@ -327,7 +387,15 @@ def linear_analysis(model, controller, w: np.ndarray | None = None, overrides: d
             Cz[r, list(model.states).index(s)] = 1.0
         val, wp = _hinf(A_cl, E_cl, Cz)
         hinf.update(outputs=zs, value=val, w_peak=wp)
-        checks.append(check("hinf_wind_to_attitude_rates", val, f"{label} wind->{'/'.join(zs)}", overrides,
+        checks.append(check("hinf_wind_to_attitude_rates", val, f"{label} wind->{'/'.join(zs)}", overrides))
+    if E_cl is not None and ctrl.Cz is not None and ctrl.Ak.shape[0] == 0 and not np.any(mp.delays):
+        S = np.zeros((len(mp.sel_x), n))
+        S[np.arange(len(mp.sel_x)), mp.sel_x] = 1.0
+        Czz = np.zeros((ctrl.Cz.shape[0], A_cl.shape[0]))
+        Czz[:, :n] = (ctrl.Cz + ctrl.Dz @ ctrl.F) @ S  # z = (C + D F) x under u = F x
+        val, wp = _hinf(A_cl, E_cl, Czz)
+        hinf["design_channel"] = {"value": val, "w_peak": wp}
+        checks.append(check("hinf_design_channel", val, f"{label} wind->z (design weights)", overrides,
                             limit=ctrl.gamma))
     # per-axis attitude response (reference -> attitude) and sensitivity at the attitude sensor
     axes = []
@@ -336,7 +404,7 @@ def linear_analysis(model, controller, w: np.ndarray | None = None, overrides: d
         P, K = lr["P"], lr["K"]
         Kx = np.zeros(K.shape[:-1] + (n,), dtype=complex)
         Kx[..., mp.sel_x] = K
-        T = np.linalg.solve(np.eye(n) - P @ Kx, P @ ctrl.G)  # x = (I - P K)^-1 P G r
+        T = np.linalg.solve(np.eye(n) - P @ Kx, P @ ctrl.reference_gain(w))  # x = (I - P K)^-1 P G(jw) r
     for ax in ATTITUDE_STATES:
         row: dict[str, Any] = {"axis": ax}
         if ctrl.G is not None and ax in ctrl.references and ax in model.states:

@@ -76,8 +76,12 @@ def _peak(x) -> float:
 def phase_metrics(truth: pd.DataFrame, actuators: pd.DataFrame, reference: pd.DataFrame,
                   controller: pd.DataFrame | None, segments: list[dict[str, Any]], duration_s: float,
                   failure: dict | None = None, u_min=None, u_max=None, skid_height_m: float = 0.20,
-                  settle_s: float = 5.0) -> list[dict[str, Any]]:
-    """One dict of metrics per flight phase (and one 'whole' row over the flown time)."""
+                  settle_s: float = 5.0, command_offsets: dict[str, float] | None = None) -> list[dict[str, Any]]:
+    """One dict of metrics per flight phase (and one 'whole' row over the flown time).
+
+    command_offsets : rad added to a logged ``*_out`` command that is a deviation from trim (heliid.control's
+    state-feedback controllers log eq. 32's outputs in the inner loop's trim-deviation coordinates).
+    """
     t_end = float(failure["time"]) if failure else float(duration_s)
     phases = flight_phases(segments, duration_s)
     phases.append({"name": "whole", "kind": "whole", "t_start": 0.0, "t_end": float(duration_s)})
@@ -99,7 +103,8 @@ def phase_metrics(truth: pd.DataFrame, actuators: pd.DataFrame, reference: pd.Da
         for ax in ("phi", "theta", "psi"):
             x = truth[ax].to_numpy()[m]
             if has_cmd[ax]:
-                err = _wrap(x - _interp(controller, has_cmd[ax], t))
+                off = (command_offsets or {}).get(ax, 0.0) if has_cmd[ax].endswith("_out") else 0.0
+                err = _wrap(x - off - _interp(controller, has_cmd[ax], t))
                 row[f"{ax}_reference"] = "commanded"
             elif ax == "psi":
                 err = _wrap(x - _interp(reference, "psi", t))

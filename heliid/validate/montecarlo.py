@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from heliid.validate.flight import load_flyable, main_hover_phase, reference_table
+from heliid.validate.flight import command_offsets, load_flyable, main_hover_phase, reference_table
 
 __all__ = ["PERTURBATION", "perturb_params", "make_cases", "fly_cases", "summarize_campaign"]
 
@@ -83,11 +83,11 @@ def fly_cases(cases: list[dict]) -> list[dict]:
                       "duration_s": sc.duration_s, "seed": int(c["seed"])})
         meta.append((sc, p))
     out = []
-    for res, (sc, p) in zip(simulate_batch(batch), meta):
+    for res, (sc, p), c in zip(simulate_batch(batch), meta, cases):
         u_min, u_max = actuator_limits(p)
         ph = phase_metrics(res.tables["truth"], res.tables["actuators"], reference_table(sc),
                            res.tables.get("controller"), list(sc.manoeuvre.segments), sc.duration_s, res.failure,
-                           u_min, u_max, p.skid_height)
+                           u_min, u_max, p.skid_height, command_offsets=command_offsets(c["controller_spec"]))
         main = main_hover_phase(ph) or {}
         row = {"failed": res.failed, "failure_time_s": None if not res.failed else float(res.failure["time"]),
                "failure_cause": None if not res.failed else str(res.failure["cause"]), "phase": main.get("phase")}

@@ -91,3 +91,16 @@ def test_failed_flight_is_cut_at_the_failure_time():
 
 def test_flight_without_phases_is_one_phase():
     assert flight_phases([], 12.0) == [{"name": "flight", "t_start": 0.0, "t_end": 12.0}]
+
+
+def test_deviation_commands_get_the_trim_offset():
+    truth, act, ref = _tables()
+    t = truth["time"].to_numpy()
+    trim_phi = np.radians(3.0)
+    # the controller logs eq. 32's phi_out as a deviation from trim; the truth attitude is absolute
+    ctrl = pd.DataFrame({"time": t, "phi_out": truth["phi"].to_numpy() - trim_phi, "theta_out": np.zeros(t.size)})
+    rows = {r["phase"]: r for r in phase_metrics(truth, act, ref, ctrl, SEGS, 40.0,
+                                                    command_offsets={"phi": trim_phi})}
+    assert rows["hover"]["phi_err_rms_deg"] == pytest.approx(0.0, abs=1e-9)
+    no_off = {r["phase"]: r for r in phase_metrics(truth, act, ref, ctrl, SEGS, 40.0)}
+    assert no_off["hover"]["phi_err_rms_deg"] == pytest.approx(3.0, rel=1e-9)
