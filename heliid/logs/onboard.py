@@ -437,6 +437,19 @@ def read_onboard(path: str | os.PathLike, verify_crc: bool = True) -> OnboardLog
             mm.close()
 
 
+def _drop_pages(mm: mmap.mmap, start: int, length: int) -> None:
+    """Let the kernel drop mapped pages already decoded (clean, file-backed: re-read on demand), so the
+    resident memory of a read stays near the size of the tables instead of tables + file."""
+    if not hasattr(mm, "madvise") or not hasattr(mmap, "MADV_DONTNEED"):
+        return
+    page = mmap.PAGESIZE
+    a = (start // page) * page
+    b = min(len(mm), -(-(start + length) // page) * page)
+    if b > a:
+        with contextlib.suppress(OSError, ValueError):
+            mm.madvise(mmap.MADV_DONTNEED, a, b - a)
+
+
 def _lost(log: OnboardLog, path: str, where: str, what: str) -> None:
     msg = f"{path}: {where}: {what}"
     log.warnings.append(msg)
@@ -473,7 +486,12 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
                 what += f" (probably {int(ph['count'])} samples of {groups[int(ph['group'])]['name']!r})"
             del ph
         _lost(log, path, f"byte {hs + nblk * bs}", f"file ends {tail} bytes into a {bs}-byte block (truncated): {what}")
-    hdr = np.ndarray((nblk,), dtype=BLOCK_HEADER, buffer=mm, offset=hs, strides=(bs,)).copy()
+    hdr = np.empty(nblk, dtype=BLOCK_HEADER)
+    step = max(1, (1 << 20) // bs)  # blocks per pass chunk: about 1 MiB, stays in cache
+    for c0 in range(0, nblk, step):  # gather the block headers, letting the pages go again
+        c1 = min(nblk, c0 + step)
+        hdr[c0:c1] = np.ndarray((c1 - c0,), dtype=BLOCK_HEADER, buffer=mm, offset=hs + c0 * bs, strides=(bs,))
+        _drop_pages(mm, hs + c0 * bs, (c1 - c0) * bs)
     offsets = hs + np.arange(nblk, dtype=np.int64) * bs
     n_groups = len(groups)
     caps = np.array([(bs - _BLOCK_HEADER_SIZE) // g["record_size"] for g in groups] + [0], dtype=np.int64)
@@ -487,19 +505,62 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
         is_events & (hdr["payload"] <= bs - _BLOCK_HEADER_SIZE),
     )
     ok = (hdr["magic"] == BLOCK_MAGIC) & ok_layout
-    reason = np.where(hdr["magic"] != BLOCK_MAGIC, "bad block header", "impossible block header")
-    reason = reason.astype(object)
-    if verify_crc:
-        view = memoryview(mm)  # slices of a memoryview are zero-copy (slices of the mmap are bytes copies)
-        crcs = hdr["crc"].tolist()
-        try:
-            for i in np.flatnonzero(ok).tolist():
-                o = hs + i * bs
-                if zlib.crc32(view[o + 8 : o + bs]) != crcs[i]:
-                    ok[i] = False
-                    reason[i] = "CRC mismatch"
-        finally:
-            view.release()
+    reason = np.where(hdr["magic"] != BLOCK_MAGIC, "bad block header", "impossible block header").astype(object)
+
+    # one pass over the file, a cache-sized chunk at a time: check CRCs, then transpose each group's records
+    # straight from the map into its preallocated columns (one copy), then let the chunk's pages go
+    counts_all = hdr["count"].astype(np.int64)
+    cols_by_group, fill, row_block = [], [0] * n_groups, []
+    for gid, g in enumerate(groups):
+        upper = int(counts_all[ok & is_data & (hdr["group"] == gid)].sum())
+        cols_by_group.append({name: np.empty(upper, dtype=g["dtype"].fields[name][0]) for name in g["dtype"].names})
+        row_block.append([])
+    recs_by_group = [
+        np.ndarray(
+            (nblk, int(caps[gid])),
+            dtype=g["dtype"],
+            buffer=mm,
+            offset=hs + _BLOCK_HEADER_SIZE,
+            strides=(bs, g["dtype"].itemsize),
+        )
+        if nblk and caps[gid]
+        else None
+        for gid, g in enumerate(groups)
+    ]
+    crcs = hdr["crc"].tolist()
+    view = memoryview(mm)  # slices of a memoryview are zero-copy (slices of the mmap are bytes copies)
+    try:
+        for c0 in range(0, nblk, step):
+            c1 = min(nblk, c0 + step)
+            if verify_crc:
+                for i in (c0 + np.flatnonzero(ok[c0:c1])).tolist():
+                    o = hs + i * bs
+                    if zlib.crc32(view[o + 8 : o + bs]) != crcs[i]:
+                        ok[i] = False
+                        reason[i] = "CRC mismatch"
+            here = c0 + np.flatnonzero(ok[c0:c1] & is_data[c0:c1])
+            groups_here = hdr["group"][here]
+            for gid in np.unique(groups_here).tolist():
+                sel = here[groups_here == gid]
+                n_sel = counts_all[sel]
+                cap, recs, cols = int(caps[gid]), recs_by_group[gid], cols_by_group[gid]
+                block = recs[sel[0] : sel[-1] + 1] if sel[-1] - sel[0] + 1 == len(sel) else recs[sel]
+                a = fill[gid]
+                b = a + int(n_sel.sum())
+                if np.all(n_sel == cap):
+                    for name in recs.dtype.names:
+                        cols[name][a:b].reshape(len(sel), cap)[...] = block[name]
+                else:
+                    mask = np.arange(cap)[None, :] < n_sel[:, None]
+                    for name in recs.dtype.names:
+                        cols[name][a:b] = block[name][mask]
+                fill[gid] = b
+                row_block[gid].append(sel)
+                del block
+            _drop_pages(mm, hs + c0 * bs, (c1 - c0) * bs)
+    finally:
+        view.release()
+        del recs_by_group
     # all-zero blocks after the last good block are pre-allocated, never-written space, not data loss
     zero = (hdr["magic"] == b"") & (hdr["crc"] == 0) & (hdr["seq"] == 0) & (hdr["count"] == 0)
     last_ok = int(np.flatnonzero(ok)[-1]) if ok.any() else -1
@@ -507,51 +568,30 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
     bad = ~ok & ~unwritten
     log.bytes_read = hs + (last_ok + 1) * bs if last_ok >= 0 else hs
 
-    # sequence order of the good blocks
     good = np.flatnonzero(ok)
     seq = hdr["seq"][good].astype(np.int64)
-    if len(seq) > 1 and np.any(np.diff(seq) <= 0):
+    reorder = len(seq) > 1 and bool(np.any(np.diff(seq) <= 0))
+    if reorder:
         _lost(log, path, f"byte {hs}", "block sequence numbers are not increasing: blocks re-ordered by sequence")
         good = good[np.argsort(seq, kind="stable")]
         seq = hdr["seq"][good].astype(np.int64)
 
-    # decode data, group by group, straight from the map
     block_t0 = np.full(nblk, np.nan)  # first and last sample time of each good data block (for loss reports)
     block_t1 = np.full(nblk, np.nan)
     for gid, g in enumerate(groups):
-        idx = good[is_data[good] & (hdr["group"][good] == gid)]
-        cap, dt = int(caps[gid]), g["dtype"]
-        counts = hdr["count"][idx].astype(np.int64)
-        cols: dict[str, np.ndarray] = {}
-        if nblk and cap and len(idx):
-            recs = np.ndarray(
-                (nblk, cap), dtype=dt, buffer=mm, offset=hs + _BLOCK_HEADER_SIZE, strides=(bs, dt.itemsize)
-            )
-            total = int(counts.sum())
-            cols = {name: np.empty(total, dtype=dt.fields[name][0]) for name in dt.names}
-            # transpose records -> columns a cache-sized run of blocks at a time (one pass over memory)
-            step = max(1, (1 << 20) // bs)
-            starts = np.concatenate(([0], np.cumsum(counts)))
-            for k0 in range(0, len(idx), step):
-                sel = idx[k0 : k0 + step]
-                n_sel = counts[k0 : k0 + step]
-                block = recs[sel[0] : sel[-1] + 1] if sel[-1] - sel[0] + 1 == len(sel) else recs[sel]
-                a, b = int(starts[k0]), int(starts[k0 + len(sel)])
-                if np.all(n_sel == cap):
-                    for name in dt.names:
-                        cols[name][a:b].reshape(len(sel), cap)[...] = block[name]
-                else:
-                    mask = np.arange(cap)[None, :] < n_sel[:, None]
-                    for name in dt.names:
-                        cols[name][a:b] = block[name][mask]
-            del recs, block, sel
+        cols = {name: arr[: fill[gid]] for name, arr in cols_by_group[gid].items()}
+        blocks = np.concatenate(row_block[gid]) if row_block[gid] else np.empty(0, dtype=np.int64)
+        counts = counts_all[blocks]
+        if reorder and len(blocks) > 1:
+            order = np.argsort(hdr["seq"][blocks], kind="stable")
+            row_order = np.argsort(np.repeat(np.argsort(order), counts), kind="stable")
+            cols = {name: arr[row_order] for name, arr in cols.items()}
+            blocks, counts = blocks[order], counts[order]
+        if len(blocks):
             first = np.concatenate(([0], np.cumsum(counts)[:-1]))
             nonempty = counts > 0
-            tcol = cols["time"]
-            block_t0[idx[nonempty]] = tcol[first[nonempty]]
-            block_t1[idx[nonempty]] = tcol[(first + counts - 1)[nonempty]]
-        else:
-            cols = {name: np.empty(0, dtype=dt.fields[name][0]) for name in dt.names}
+            block_t0[blocks[nonempty]] = cols["time"][first[nonempty]]
+            block_t1[blocks[nonempty]] = cols["time"][(first + counts - 1)[nonempty]]
         log.tables[g["name"]] = pd.DataFrame(cols, copy=False)
 
     # events (segments): JSON lines, one object per line

@@ -290,3 +290,15 @@ def test_many_tables_interleave_in_time_order(tmp_path):
             rsize = struct.unpack_from("<I", data, 64 + 48 * gid + 44)[0]
             last_t.append(struct.unpack_from("<d", data, off + 24 + (count - 1) * rsize)[0])
     assert np.all(np.diff(last_t) >= 0)  # a logger flushes each buffer when full: blocks in time order
+
+
+def test_blocks_out_of_order_are_put_back_by_sequence(tmp_path, tables):
+    path = write_onboard(tables, tmp_path / "f.hlog")
+    data, hs, bs = _blocks(path)
+    blocks = [data[hs + i * bs : hs + (i + 1) * bs] for i in range((len(data) - hs) // bs)]
+    blocks[2], blocks[5] = blocks[5], blocks[2]  # a logger (or a copy tool) wrote two blocks out of order
+    (tmp_path / "o.hlog").write_bytes(data[:hs] + b"".join(blocks))
+    with pytest.warns(DataLossWarning, match="re-ordered by sequence"):
+        log = read_onboard(tmp_path / "o.hlog")
+    for name, df in tables.items():
+        assert_bit_exact(df, log.tables[name])
