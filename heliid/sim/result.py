@@ -65,7 +65,7 @@ class SimResult:
         if self.failure is not None:
             quality.append({"kind": "simulation_failure", "t_start": self.failure["time"],
                             "t_end": self.failure["time"], "message": self.failure["cause"]})
-        meta = {**self.meta, "failure": self.failure, "source": "heliid.sim"}
+        meta = {**self.meta, "failure": self.failure, "uniform_rate_hz": float(uniform_hz)}
         return logs.Flight(tables, meta, list(self.segments), quality)
 
     def summary(self) -> dict[str, Any]:

@@ -96,13 +96,20 @@ def _prepare(params=None, manoeuvre: Manoeuvre | str = "hover", wind: WindField 
     )
     describe = getattr(controller, "describe", None)
     meta = {
-        "source": "heliid.sim", "heliid_version": __version__, "vehicle": "paper helicopter (simulated)",
+        "source": {"name": "heliid.sim", "kind": "simulation"}, "format": "heliid.sim",
+        "heliid_version": __version__, "vehicle": "paper helicopter (simulated)",
+        "tables_rate_hz": {"imu": sensors.imu_hz, "attitude": sensors.attitude_hz, "gps": sensors.gps_hz,
+                           "velocity": sensors.gps_hz, "actuators": controller.rate_hz,
+                           "wind": sensors.anemometer_hz, "truth": sensors.truth_hz,
+                           "controller": controller.rate_hz},
         "params": params.to_dict(), "seed": int(seed), "dt": dt, "duration_s": duration,
         "manoeuvre": man.to_dict(), "wind": wind.to_dict() if wind is not None else None,
         "controller": describe() if describe else {"name": controller.name, "rate_hz": controller.rate_hz},
         "sensors": sensors.to_dict(), "limits": limits.to_dict(), "u_min": u_min.tolist(), "u_max": u_max.tolist(),
         "integrator": "RK4, fixed step", "trim": trim_point.to_dict() if trim_point is not None else None,
     }
+    if not setup.anemometer:
+        meta["tables_rate_hz"].pop("wind")
     segs = [dict(s) for s in man.segments] + ([dict(s) for s in wind.segments] if wind is not None else [])
     segs = [{**s, "t_end": min(s["t_end"], duration)} for s in segs if s["t_start"] < duration]
     return _Context(setup, meta, segs, list(controller.log_channels))

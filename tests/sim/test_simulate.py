@@ -90,22 +90,25 @@ def test_logged_actuators_are_stabilizer_output_plus_excitation():
     stab = BaselineStabilizer(PAPER, trim(PAPER, height=5.0))
     state, prm = stab.initial_state(None), stab.params_vector()
     imu, att, gps, act, c = (r.tables[k] for k in ("imu", "attitude", "gps", "actuators", "controller"))
+    G = gps[["pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d"]].to_numpy()
+    A = att[["phi", "theta", "psi"]].to_numpy()
+    I = imu[["p", "q", "r", "ax", "ay", "az"]].to_numpy()
+    REF = c[[f"ref_{n}" for n in ("pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d", "acc_n", "acc_e", "acc_d",
+                                  "psi")]].to_numpy()
+    U = act[["delta_lat", "delta_lon", "delta_ped", "delta_col"]].to_numpy()
+    times = act["time"].to_numpy()
+    exc = m.excitation_at(times)
     u = np.zeros(4)
     meas = np.zeros(16)
-    for i, t in enumerate(act["time"].to_numpy()):
-        gi = np.searchsorted(gps["time"], t, side="right") - 1
-        ai = np.searchsorted(att["time"], t, side="right") - 1
-        ii = np.searchsorted(imu["time"], t, side="right") - 1
-        meas[0:6] = gps.iloc[gi][["pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d"]].to_numpy()
-        meas[6:9] = att.iloc[ai][["phi", "theta", "psi"]].to_numpy()
-        meas[9:15] = imu.iloc[ii][["p", "q", "r", "ax", "ay", "az"]].to_numpy()
+    for i, t in enumerate(times):
+        # the latest sample of each sensor at or before t (what the loop holds)
+        meas[0:6] = G[np.searchsorted(gps["time"], t, side="right") - 1]
+        meas[6:9] = A[np.searchsorted(att["time"], t, side="right") - 1]
+        meas[9:15] = I[np.searchsorted(imu["time"], t, side="right") - 1]
         meas[15] = -meas[2]
-        ref = c.iloc[i][[f"ref_{n}" for n in ("pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d", "acc_n", "acc_e",
-                                               "acc_d", "psi")]].to_numpy().astype(float)
-        lqr_step(float(t), meas, np.ascontiguousarray(ref), state, prm, u)
-        expected = np.clip(u + m.excitation_at(t)[0], r.meta["u_min"], r.meta["u_max"])
-        np.testing.assert_allclose(act.iloc[i][["delta_lat", "delta_lon", "delta_ped", "delta_col"]].to_numpy(),
-                                   expected, rtol=0, atol=1e-12)
+        lqr_step(float(t), meas, np.ascontiguousarray(REF[i]), state, prm, u)
+        expected = np.clip(u + exc[i], r.meta["u_min"], r.meta["u_max"])
+        np.testing.assert_allclose(U[i], expected, rtol=0, atol=1e-12)
     # the doublet is visible in the commanded lateral cyclic
     lat = act["delta_lat"].to_numpy()
     assert lat.max() - lat.min() > 0.03
@@ -151,6 +154,11 @@ def test_sensor_noise_statistics():
     np.testing.assert_allclose(pos_err.std(), 0.05, rtol=0.1)
     np.testing.assert_allclose(vel_err.std(), 0.05, rtol=0.1)
     assert abs(pos_err.mean()) < 0.01
+    # body velocity estimate = GPS velocity rotated by the measured attitude: ~5 cm/s from the truth
+    vel = r.tables["velocity"].iloc[1:]
+    body_err = vel[["u", "v", "w"]].to_numpy() - truth_at(vel["time"] - 0.05, ["u", "v", "w"])
+    assert body_err.std() == pytest.approx(0.05, rel=0.15)
+    assert r.meta["tables_rate_hz"]["gps"] == 10.0 and "wind" not in r.meta["tables_rate_hz"]
 
 
 def test_gust_test_logs_the_anemometer_and_flight_roundtrip(tmp_path):
@@ -212,3 +220,18 @@ def test_bad_inputs_are_parameter_errors():
         simulate(PAPER, "hover", duration_s=0.0)
     with pytest.raises(ParameterError, match="unknown keys"):
         simulate_batch([dict(manoeuvre="hover", speed=3)])
+
+
+def test_aligned_uniform_fallback_interpolates_and_wraps_heading():
+    from heliid.sim.result import aligned_uniform
+
+    t = np.arange(0, 2.0, 0.01)
+    att = pd.DataFrame({"time": t, "phi": 0.1 * t, "theta": 0 * t,
+                        "psi": (3.0 + 0.5 * t + math.pi) % (2 * math.pi) - math.pi})
+    imu = pd.DataFrame({"time": np.arange(0, 2.0, 0.005), "p": np.arange(0, 2.0, 0.005) ** 2})
+    u = aligned_uniform({"attitude": att, "imu": imu}, rate_hz=50.0)
+    np.testing.assert_allclose(np.diff(u["time"]), 0.02)
+    np.testing.assert_allclose(u["phi"], 0.1 * u["time"], atol=1e-12)
+    np.testing.assert_allclose(u["p"], u["time"] ** 2, atol=1e-4)
+    expected = (3.0 + 0.5 * u["time"] + math.pi) % (2 * math.pi) - math.pi
+    np.testing.assert_allclose(np.angle(np.exp(1j * (u["psi"] - expected))), 0.0, atol=1e-9)
