@@ -111,7 +111,7 @@ def run_demo(out_dir: str | os.PathLike = "heliid-demo", quick: bool = False, se
     """Run the whole pipeline; returns a DemoResult. ``progress(stage, fraction)`` is called along the way."""
     import time
 
-    from heliid.control.design import synthesize  # TODO: public export
+    from heliid.control import synthesize
     from heliid.ident.freq import identify_freq
     from heliid.ident.gust import identify_gust, relative_frobenius
     from heliid.ident.verify import verify
