@@ -94,25 +94,34 @@ def main() -> None:
         log = Path(d) / "big.hlog"
         duration = float(_child(GENERATE, str(args.size_gb), str(log)))
         size = log.stat().st_size
-        print(f"generated onboard log: {size / 1e9:.3f} GB, {duration / 3600:.2f} h of flight "
-              f"(imu 1 kHz, attitude 500 Hz, actuators 200 Hz, gps + status 10 Hz)")
+        print(
+            f"generated onboard log: {size / 1e9:.3f} GB, {duration / 3600:.2f} h of flight "
+            f"(imu 1 kHz, attitude 500 Hz, actuators 200 Hz, gps + status 10 Hz)"
+        )
 
         r = json.loads(_child(READ_SPEED, str(log), str(args.repeat)))
         best, med = min(r["read_s"]), sorted(r["read_s"])[len(r["read_s"]) // 2]
         raw_best = min(r["raw_s"])
-        print(f"read_onboard: best {size / best / 1e6:.0f} MB/s ({best:.2f} s), median {size / med / 1e6:.0f} MB/s, "
-              f"{r['rows'] / best / 1e6:.1f} M rows/s  [target >= 300 MB/s: {'met' if size / best >= 300e6 else 'MISSED'}]")
-        print(f"baseline np.fromfile (bytes only, no decoding): best {size / raw_best / 1e6:.0f} MB/s; "
-              f"read_onboard / fromfile time ratio {best / raw_best:.2f}")
+        verdict = "met" if size / best >= 300e6 else "MISSED"
+        print(
+            f"read_onboard: best {size / best / 1e6:.0f} MB/s ({best:.2f} s), median {size / med / 1e6:.0f} MB/s, "
+            f"{r['rows'] / best / 1e6:.1f} M rows/s  [target >= 300 MB/s: {verdict}]"
+        )
+        print(
+            f"baseline np.fromfile (bytes only, no decoding): best {size / raw_best / 1e6:.0f} MB/s; "
+            f"read_onboard / fromfile time ratio {best / raw_best:.2f}"
+        )
 
         for what in ("read", "import"):
             m = json.loads(_child(MEMORY, what, str(log), str(Path(d) / "flight")))
             tables = sum(m["tables_bytes"].values())
             peak = (m["peak_kb"] - m["before_kb"]) * 1024
             label = "read_onboard" if what == "read" else "import_log (read, map, uniform, quality, Parquet)"
-            print(f"{label}: peak memory {peak / 1e9:.2f} GB above start for {tables / 1e9:.2f} GB of resulting tables "
-                  f"({', '.join(f'{k} {v / 1e9:.2f}' for k, v in m['tables_bytes'].items())} GB): "
-                  f"ratio {peak / tables:.2f}  [target <= ~2: {'met' if peak / tables <= 2.2 else 'MISSED'}]")
+            print(
+                f"{label}: peak memory {peak / 1e9:.2f} GB above start for {tables / 1e9:.2f} GB of resulting tables "
+                f"({', '.join(f'{k} {v / 1e9:.2f}' for k, v in m['tables_bytes'].items())} GB): "
+                f"ratio {peak / tables:.2f}  [target <= ~2: {'met' if peak / tables <= 2.2 else 'MISSED'}]"
+            )
             if what == "import":
                 flight = Path(d) / "flight"
                 on_disk = sum(p.stat().st_size for p in flight.iterdir())

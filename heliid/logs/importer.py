@@ -136,9 +136,11 @@ def build_flight(
         if not sweeps:
             segments += detect_sweeps(uniform)
         for s in sweeps:
-            if s.get("f_min_hz") is None and s.get("axis") in uniform.columns:
+            axis = str(s.get("axis", ""))
+            chan = axis if axis in uniform.columns else f"delta_{axis}"  # "lat" and "delta_lat" both occur
+            if s.get("f_min_hz") is None and chan in uniform.columns:
                 m = (uniform["time"] >= s["t_start"]) & (uniform["time"] <= s["t_end"])
-                fr = sweep_frequency_range(uniform["time"][m].to_numpy(), uniform[s["axis"]][m].to_numpy())
+                fr = sweep_frequency_range(uniform["time"][m].to_numpy(), uniform[chan][m].to_numpy())
                 if fr is not None:
                     s["f_min_hz"], s["f_max_hz"] = fr
                     s["f_range_source"] = "zero crossings"
