@@ -26,7 +26,7 @@ from heliid.validate.flight import fly_scenario, reference_table
 from heliid.validate.guidelines import check
 from heliid.validate.linear import as_linear_controller, linear_analysis
 from heliid.validate.montecarlo import fly_cases, make_cases, summarize_campaign
-from heliid.validate.report import RESULTS_FILE
+from heliid.validate.report import RESULTS_FILE, encode_infinities
 from heliid.validate.robust import robustness
 from heliid.validate.scenarios import build_scenario
 
@@ -195,7 +195,7 @@ def _write(out: Path, res, sc, analyses, samples, flights, camp_df) -> None:
             for k, df in f.tables.items():
                 if df is not None:
                     df.to_parquet(tmp / "flights" / f"{_safe(n)}_{k}.parquet")
-        atomic_write_json(tmp / RESULTS_FILE, res)
+        atomic_write_json(tmp / RESULTS_FILE, encode_infinities(res))
 
 
 def _rel(p: Path, root: Path) -> str:

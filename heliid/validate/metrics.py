@@ -18,7 +18,8 @@ Definitions (docs/validation.md):
 - control activity: RMS of the actuator command rate, per channel (rad/s); saturation time: seconds
   with any actuator at its limit.
 - prescribed bounds (eqs. 26-29): the outer loop's normalised errors e_i = (eps_v + m eps_p) / tau_i(t)
-  must stay in (-1, 1); read from logged ``e_x, e_y, e_z`` channels, None when not logged.
+  must stay in (-1, 1); read from logged ``e_x, e_y, e_z`` channels, None when not logged. A controller
+  that clamps e logs a cumulative ``bound_violations`` count: held also needs no new violation in the phase.
 - touchdown speed: descent speed (m/s) when the CG first comes down to skid height + 1 cm in landing.
 """
 
@@ -37,6 +38,8 @@ ATT_CMD_CHANNELS = {"phi": ("phi_cmd", "phi_out", "phi_ref"), "theta": ("theta_c
                     "psi": ("psi_cmd", "psi_out")}
 #: logged normalised outer-loop errors of eq. 26 (prescribed performance: |e| < 1)
 BOUND_CHANNELS = ("e_x", "e_y", "e_z")
+#: logged cumulative count of outer-loop steps that violated the prescribed bounds (heliid.control)
+VIOLATION_CHANNEL = "bound_violations"
 ACT = ("delta_lat", "delta_lon", "delta_ped", "delta_col")
 
 
@@ -159,7 +162,16 @@ def phase_metrics(truth: pd.DataFrame, actuators: pd.DataFrame, reference: pd.Da
             mc = (ct >= a) & (ct < b)
             emax = max(_peak(controller[c].to_numpy()[mc]) for c in bound_cols) if mc.any() else math.nan
             row["bounds_max_abs_e"] = emax
-            row["bounds_held"] = bool(emax < 1.0) if np.isfinite(emax) else None
+            held = bool(emax < 1.0) if np.isfinite(emax) else None
+            if VIOLATION_CHANNEL in controller and mc.any():
+                # a controller that clamps e below 1 counts the steps where eq. 28-29 failed: use the count
+                cnt = controller[VIOLATION_CHANNEL].to_numpy()
+                idx = np.flatnonzero(mc)
+                before = cnt[idx[0] - 1] if idx[0] > 0 else 0.0
+                n_viol = float(cnt[idx[-1]] - before)
+                row["bounds_violations"] = n_viol
+                held = bool(held and n_viol == 0)
+            row["bounds_held"] = held
         else:
             row["bounds_held"] = None
         # touchdown

@@ -18,7 +18,7 @@ from typing import Any
 from heliid._io import atomic_write_text
 from heliid.errors import ArtifactError
 
-__all__ = ["write_report", "summary_rows", "RESULTS_FILE"]
+__all__ = ["write_report", "summary_rows", "RESULTS_FILE", "encode_infinities", "decode_infinities", "load_results"]
 
 RESULTS_FILE = "validation.json"
 
@@ -33,12 +33,35 @@ h2{border-bottom:2px solid #ccc;padding-bottom:2px}
 """
 
 
+def encode_infinities(obj: Any) -> Any:
+    """+-inf -> "inf"/"-inf" (JSON has no infinity; a margin of inf is not "unknown"). NaN stays (null)."""
+    if isinstance(obj, float) and math.isinf(obj):
+        return "inf" if obj > 0 else "-inf"
+    if isinstance(obj, dict):
+        return {k: encode_infinities(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [encode_infinities(v) for v in obj]
+    if hasattr(obj, "item") and getattr(obj, "ndim", 1) == 0:  # numpy scalar
+        return encode_infinities(obj.item())
+    return obj
+
+
+def decode_infinities(obj: Any) -> Any:
+    if isinstance(obj, str) and obj in ("inf", "-inf"):
+        return math.inf if obj == "inf" else -math.inf
+    if isinstance(obj, dict):
+        return {k: decode_infinities(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [decode_infinities(v) for v in obj]
+    return obj
+
+
 def _load(results_dir: Path) -> dict[str, Any]:
     p = results_dir / RESULTS_FILE
     if not results_dir.is_dir():
         raise ArtifactError("no such results folder", results_dir)
     try:
-        return json.loads(p.read_text(encoding="utf-8"))
+        return decode_infinities(json.loads(p.read_text(encoding="utf-8")))
     except FileNotFoundError:
         raise ArtifactError(f"no {RESULTS_FILE} here: not a heliid validate results folder", results_dir) from None
     except json.JSONDecodeError as exc:
@@ -224,6 +247,11 @@ def _sections(res: dict[str, Any]) -> list[tuple[str, list[tuple[str, list[str],
                       ["controller", "metric", "median", "p95", "max"], crows)],
                     [k for k in figs if k.startswith("campaign")], ""))
     return out
+
+
+def load_results(results_dir) -> dict[str, Any]:
+    """The results dict of a `heliid validate` folder (validation.json, infinities restored)."""
+    return _load(Path(results_dir))
 
 
 def write_report(results_dir, out: str | Path | None = None) -> tuple[Path, Path]:

@@ -104,3 +104,15 @@ def test_deviation_commands_get_the_trim_offset():
     assert rows["hover"]["phi_err_rms_deg"] == pytest.approx(0.0, abs=1e-9)
     no_off = {r["phase"]: r for r in phase_metrics(truth, act, ref, ctrl, SEGS, 40.0)}
     assert no_off["hover"]["phi_err_rms_deg"] == pytest.approx(3.0, rel=1e-9)
+
+
+def test_violation_count_decides_when_the_errors_are_clamped():
+    truth, act, ref = _tables()
+    t = truth["time"].to_numpy()
+    count = np.where(t >= 26.0, 3.0, 0.0)  # three violations during the second hover
+    ctrl = pd.DataFrame({"time": t, "e_x": np.full(t.size, 0.995), "e_y": np.zeros(t.size),
+                         "e_z": np.zeros(t.size), "bound_violations": count})
+    rows = {r["phase"]: r for r in phase_metrics(truth, act, ref, ctrl, SEGS, 40.0)}
+    assert rows["hover"]["bounds_held"] is True and rows["hover"]["bounds_violations"] == 0
+    assert rows["hover_2"]["bounds_held"] is False and rows["hover_2"]["bounds_violations"] == 3
+    assert rows["landing"]["bounds_held"] is True

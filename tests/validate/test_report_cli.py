@@ -54,6 +54,12 @@ def test_results_folder_holds_every_section(results):
     assert d["meta"]["controllers"] == ["a", "b"] and d["meta"]["primary"] == "a"
     assert set(d["linear"]) == {"a", "b"} and d["robustness"]["a"]["n"] == 60
     assert d["flights"]["a"]["failed"] is False
+    # an infinite margin is written as "inf", not as null (= unknown)
+    gms = [r["gm_db"] for r in d["linear"]["a"]["loops"]]
+    assert "inf" in gms and None not in gms
+    from heliid.validate.report import load_results
+
+    assert float("inf") in [r["gm_db"] for r in load_results(out)["linear"]["a"]["loops"]]
 
 
 def test_report_html_is_self_contained_and_starts_with_the_summary(results):
