@@ -47,8 +47,8 @@ class OuterLoopSettings:
     c: list[float] = field(default_factory=lambda: [1.1, 1.1, 1.1])      # 1/s, convergence rate (eq. 27)
     k: list[float] = field(default_factory=lambda: [0.16, 0.13, 0.06])   # m/s (K = k / ((1 - e^2) tau))
     p: list[float] = field(default_factory=lambda: [0.3, 0.4, 0.7])      # 1/s, integral gain (eq. 31)
-    pos_allow_m: list[float] = field(default_factory=lambda: [0.17, 0.16, 0.05])  # steady band -> tau_inf
-    tau0_min: list[float] = field(default_factory=lambda: [0.6, 0.6, 0.4])  # m/s
+    pos_allow_m: list[float] = field(default_factory=lambda: [0.6, 0.6, 0.15])  # steady band -> tau_inf
+    tau0_min: list[float] = field(default_factory=lambda: [1.5, 1.5, 1.0])  # m/s
     tau0_factor: float = 1.5
     e_max: float = 0.995            # atanh argument clamp
     integral_max: list[float] = field(default_factory=lambda: [20.0, 20.0, 20.0])  # s
