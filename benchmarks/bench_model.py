@@ -33,11 +33,10 @@ def _loop(n, x, u, w, pv, xdot):
 
 @njit(cache=True)
 def _trig(n, x):
-    """Reference kernel: one sin, one cos, one sqrt per call (load-independent unit for the ratio)."""
-    acc = 0.0
-    for i in range(n):
-        a = x[3] + 1e-9 * (i & 1023)
-        acc += math.sin(a) + math.cos(a) + math.sqrt(a + 2.0)
+    """Reference kernel: one sin, one cos, one sqrt per call in a dependent chain (not vectorizable)."""
+    acc = x[3]
+    for _ in range(n):
+        acc = math.sin(acc) + 0.5 * math.cos(acc) + 1e-3 * math.sqrt(abs(acc) + 1.0)
     return acc
 
 
@@ -52,7 +51,8 @@ def _floor(n, x, xdot):
     return acc
 
 
-def _best(fn, repeat=5):
+def _best(fn, repeat=15):
+    """Minimum over repeats (timeit practice: the least-disturbed run on a shared machine)."""
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
@@ -75,7 +75,7 @@ def main() -> None:
         "on skids": rest_on_ground(p),
     }
     xdot = np.empty(23)
-    n = 2_000_000
+    n = 200_000
     _loop(10, *cases["hover OGE"], w0, pv, xdot)
     _floor(10, cases["hover OGE"][0].copy(), xdot)
     floor_ns = _best(lambda: _floor(n, cases["hover OGE"][0].copy(), xdot)) / n * 1e9

@@ -104,7 +104,7 @@ def _servo(pos, rate, cmd, lo, hi, rmax, wn, zeta, order, xdot, i_pos, i_rate): 
     xdot[i_rate] = acc
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs):  # pragma: no cover - compiled
     """Everything: writes xdot, returns the OUTPUT_NAMES values as a tuple. (uw, vw, ww) is body-axis wind;
     (sf, cf, st, ct, ss, cs) are sin/cos of phi, theta, psi (computed once by the caller)."""
