@@ -1,0 +1,59 @@
+"""With heliid.control's real designs: CONTROLLER.json read, analysed, flown (skipped without that stage)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+control_design = pytest.importorskip("heliid.control.design")
+pytest.importorskip("heliid.control.controllers")
+
+
+@pytest.fixture(scope="module")
+def designs(tmp_path_factory):
+    from heliid.model import HelicopterParams, linearize, trim
+
+    p = HelicopterParams.paper()
+    model = linearize(p, trim(p, height=0.65)).reduce("paper9").to_model()
+    d = tmp_path_factory.mktemp("ctl")
+    model.save(d / "MODEL.json")
+    paths = {}
+    for kind in ("hinf_ppc", "lqr", "pid"):
+        paths[kind] = d / f"{kind}.json"
+        control_design.synthesize(model, kind=kind).save(paths[kind])
+    return model, paths
+
+
+def test_controller_files_are_read_and_analysed(designs):
+    from heliid.validate import as_linear_controller, linear_analysis
+
+    model, paths = designs
+    for kind, path in paths.items():
+        lc = as_linear_controller(path)
+        assert lc.kind == kind and lc.inputs == ["delta_lat", "delta_lon", "delta_ped"]
+        la = linear_analysis(model, path, name=kind)
+        assert la.stable, kind
+        assert {a["axis"] for a in la.axes} == {"phi", "theta", "psi"}
+    # the H-infinity design's claim, recomputed on the model from F and its weights: ||T_wz|| <= gamma
+    d = json.loads(paths["hinf_ppc"].read_text())
+    la = linear_analysis(model, paths["hinf_ppc"])
+    got = la.hinf["design_channel"]["value"]
+    assert got <= d["gamma"]["gamma"] * (1 + 1e-6)
+    assert got == pytest.approx(d["gamma"]["closed_loop_hinf_norm"], rel=1e-4)
+    # the static design F against the closed loop poles the design file lists
+    Acl = model.A[:, :] + model.B[:, :3] @ np.asarray(d["F"])
+    assert np.max(np.linalg.eigvals(Acl).real) < 0
+
+
+def test_validate_flies_the_files_with_the_same_seed(designs, tmp_path):
+    from heliid.validate import validate
+
+    model, paths = designs
+    res = validate(paths["hinf_ppc"].parent / "MODEL.json", paths["hinf_ppc"], [paths["lqr"], paths["pid"]],
+                   scenario="one_minus_cos_gust", duration_s=10.0, out_dir=tmp_path / "res", robustness_samples=0)
+    assert res["meta"]["controllers"] == ["hinf_ppc", "lqr", "pid"]
+    assert set(res["flights"]) == {"hinf_ppc", "lqr", "pid"}
+    assert all(res["flights"][n]["phases"] for n in res["flights"])
+    assert (tmp_path / "res" / "figures" / "fig6_outer_loop.png").is_file()
