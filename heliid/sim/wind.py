@@ -231,15 +231,18 @@ def _filtered(rng, A, B, C, dt: float, n: int) -> np.ndarray:
 
 def dryden(w20_m_s: float = 7.7, height_m: float = 0.65, duration_s: float = 600.0, seed: int = 0,
            mean_speed_m_s: float = 0.0, toward_deg: float = 0.0, v_floor_m_s: float = 1.0,
-           dt: float = 1.0 / WIND_RATE_HZ) -> WindField:
+           airspeed_m_s: float | None = None, dt: float = 1.0 / WIND_RATE_HZ) -> WindField:
     """MIL-F-8785C low-altitude Dryden turbulence plus an optional mean wind along toward_deg.
 
     w20_m_s is the wind speed at 20 ft (light 7.7, moderate 15.4, severe 23.1 m/s); sigma_w = 0.1 W20.
     The u component lies along the mean wind (toward_deg), v across, w vertical (positive down).
-    The convection speed V = max(mean_speed_m_s, v_floor_m_s) (hover floor, ERRATA).
+    The frozen field is convected past the helicopter at its airspeed: V = max(airspeed_m_s, v_floor_m_s),
+    with airspeed_m_s defaulting to the mean wind speed (a hovering helicopter); the floor keeps hover
+    turbulence finite (ERRATA: about 1 m/s).
     """
     _check("w20_m_s", w20_m_s)
-    V = max(_check("mean_speed_m_s", mean_speed_m_s), _check("v_floor_m_s", v_floor_m_s, True))
+    air = _check("mean_speed_m_s", mean_speed_m_s) if airspeed_m_s is None else _check("airspeed_m_s", airspeed_m_s)
+    V = max(air, _check("v_floor_m_s", v_floor_m_s, True))
     sc = dryden_scales(_check("height_m", height_m), w20_m_s)
     t = _grid(duration_s, dt)
     rng = np.random.default_rng(seed)
