@@ -41,9 +41,9 @@ import pandas as pd
 
 from heliid.errors import IdentificationError
 from heliid.ident.time import OutputError, as_structure
-from heliid.ident.verify import VerificationResult, verify
+from heliid.ident.verify import VerificationResult, flight_table, verify
 
-__all__ = ["WIND_BODY", "NoWindMeasurementError", "require_wind", "body_wind", "GustFit", "GustResult",
+__all__ = ["WIND_BODY", "NoWindMeasurementError", "require_wind", "body_wind", "physical_e", "GustFit", "GustResult",
            "fit_e_time", "fit_e_frequency", "default_free", "identify_gust", "relative_frobenius"]
 
 WIND_NED = ("wind_n", "wind_e", "wind_d")
@@ -61,12 +61,16 @@ def require_wind(table: pd.DataFrame, name: str = "flight") -> None:
     missing = [c for c in WIND_NED if c not in table]
     if missing or not np.any(np.isfinite(np.asarray(table[list(WIND_NED)], float))):
         raise NoWindMeasurementError(
-            "no wind measurement logged (wind_n/e/d), so E' cannot be identified from this flight; use the "
-            "physical model's df/dV_wind instead (heliid identify --method gust --physical-fallback)", name)
+            "no wind measurement logged (wind_n/e/d), so E' cannot be identified from this flight; the physical "
+            "model's df/dV_wind (heliid.ident.gust.physical_e, from heliid.model.linearize) is offered instead", name)
 
 
-def body_wind(table: pd.DataFrame) -> pd.DataFrame:
-    """Copy of the table with u_wind, v_wind, w_wind = R_nb^T [wind_n, wind_e, wind_d] (eq. 2)."""
+def body_wind(table: pd.DataFrame, relative: bool = False) -> pd.DataFrame:
+    """Copy of the table with u_wind, v_wind, w_wind = R_nb^T [wind_n, wind_e, wind_d] (eq. 2).
+
+    relative : subtract the measured body velocity (u, v, w), giving the air-relative velocity change
+        that E' multiplies in a model without translational states (see :func:`identify_gust`).
+    """
     from heliid.model import rotation_nb
 
     require_wind(table)
@@ -75,10 +79,25 @@ def body_wind(table: pd.DataFrame) -> pd.DataFrame:
     wb = np.empty_like(wn)
     for k in range(len(wn)):
         wb[k] = rotation_nb(*ang[k]).T @ wn[k]  # eq. 2: NED to body is R_nb^T
+    if relative:
+        missing = [c for c in ("u", "v", "w") if c not in table]
+        if missing:
+            raise IdentificationError(f"relative wind needs the body velocities; flight lacks {', '.join(missing)}")
+        wb = wb - np.asarray(table[["u", "v", "w"]], float)
     out = table.copy()
     for j, c in enumerate(WIND_BODY):
         out[c] = wb[:, j]
     return out
+
+
+def physical_e(params: Any = None, structure: str = "paper9", height_m: float | None = None) -> Any:
+    """The physical model's E' = df/dV_wind (body axes) from ``heliid.model.linearize``, reduced to
+    ``structure``: the fallback when no wind was measured. Returns the reduced LinearModel (``.E``)."""
+    from heliid.model import HelicopterParams, trim
+    from heliid.model.linearize import linearize
+
+    params = HelicopterParams.paper() if params is None else params
+    return linearize(params, trim(params, height=height_m)).reduce(structure)
 
 
 def relative_frobenius(E_est: np.ndarray, E_true: np.ndarray) -> float:
@@ -165,8 +184,13 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
 
 def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str], outputs: Sequence[str],
                     states: Sequence[str], free: Sequence[tuple[int, int]], w_min_rad_s: float | None = None,
-                    w_max_rad_s: float = 12.0, coherence_min: float = 0.6, n_freq: int = 80) -> GustFit:
-    """Frequency-domain estimate of E' with A held: fit of the conditioned wind-to-output FRFs."""
+                    w_max_rad_s: float = 12.0, coherence_min: float = 0.6, n_freq: int = 80,
+                    E_hold: np.ndarray | None = None) -> GustFit:
+    """Frequency-domain estimate of E' with A held: fit of the conditioned wind-to-output FRFs.
+
+    A wind component with no coherent point (e.g. vertical wind in a horizontal fan test) is not
+    identified: its entries are held at ``E_hold`` (the physical E', or 0) with NaN bounds.
+    """
     from heliid.ident.frf import compute_frfs
 
     A, C = np.atleast_2d(np.asarray(A, float)), np.atleast_2d(np.asarray(C, float))
@@ -192,6 +216,7 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
     cr = np.zeros((n, 3))
     cov = np.zeros((len(free), len(free)))
     used = {}
+    held: list[str] = []
     chi2_tot, dof_tot = 0.0, 0
     for j in range(3):
         cols = [k for k, (i, jj) in enumerate(free) if jj == j]
@@ -214,8 +239,14 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
             rows_s.append(sig)
             used[f"{outputs[o]}/{WIND_BODY[j]}"] = int(ok.sum())
         if not rows_X:
-            raise IdentificationError(f"no frequency point with coherence >= {coherence_min} from {WIND_BODY[j]} "
-                                      "to any output: the gusts did not excite the model measurably")
+            # this wind component never drove an output coherently: not identified, held (and said so)
+            for k in cols:
+                i = free[k][0]
+                E[i, j] = 0.0 if E_hold is None else float(np.asarray(E_hold)[i, j])
+                cr[i, j] = np.nan
+                cov[k, k] = np.nan
+            held.append(WIND_BODY[j])
+            continue
         X = np.vstack(rows_X)
         z = np.concatenate(rows_z)
         s = np.concatenate(rows_s) / np.sqrt(2.0)  # per real and imaginary part
@@ -235,7 +266,7 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
             for b, k2 in enumerate(cols):
                 cov[k, k2] = cj[a, b]
     return GustFit("frequency", E, cr, cov, free, list(states),
-                   {"points_used": used, "reduced_chi2": chi2_tot / max(dof_tot, 1),
+                   {"points_used": used, "reduced_chi2": chi2_tot / max(dof_tot, 1), "not_identified": held,
                     "w_range_rad_s": [float(w[0]), float(w[-1])], "coherence_min": coherence_min})
 
 
@@ -286,21 +317,33 @@ def _with_wind_model(model: Any, E: np.ndarray) -> Any:
 def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None,
                   methods: Sequence[str] = ("frequency", "time"), free: Sequence[tuple[int, int]] | None = None,
                   E_physical: np.ndarray | None = None, outputs: Sequence[str] | None = None,
-                  window_s: float | None = 10.0, w_max_rad_s: float = 12.0) -> GustResult:
+                  window_s: float | None = 10.0, w_max_rad_s: float = 12.0,
+                  relative_wind: bool | str = "auto", rate_hz: float | None = 50.0) -> GustResult:
     """Estimate E' for ``model`` (IdentifiedModel: A, B held) from gust flights; predict ``holdout``.
 
     flights, holdout : Flight objects or uniform DataFrames with the NED wind logged.
     free : (state index, wind index) entries to estimate (default :func:`default_free`).
+    relative_wind : use the air-relative velocity change ``V_wind - V_body`` as the disturbance input.
+        In the full model velocity enters the rotor and tail forces only through ``V_body - V_wind``, so
+        for the rows of a model without u, v, w (paper9) ``df/dV_body = -E'``: the gust pushes the
+        helicopter, and its own velocity change acts through the same E'. "auto": when the model has no
+        u, v, w states and the flight measures them.
     The estimate written by :meth:`GustResult.apply` is the method with the lower held-out TIC (time if
     no holdout is given: its bounds are exact least-squares bounds).
     """
     if not flights:
         raise IdentificationError("no gust flight given")
     tables = []
-    for k, f in enumerate(flights):
-        df = f.uniform if hasattr(f, "uniform") else f
+    notes: list[str] = []
+    raw = [flight_table(f, rate_hz=rate_hz) for f in flights]
+    if relative_wind == "auto":
+        relative_wind = (not {"u", "v", "w"} <= set(model.states)) and all(
+            all(c in df for c in ("u", "v", "w")) for df in raw)
+    for k, df in enumerate(raw):
         require_wind(df, f"gust flight {k}")
-        tables.append(body_wind(df))
+        tables.append(body_wind(df, relative=bool(relative_wind)))
+    if relative_wind:
+        notes.append("disturbance input: air-relative velocity change (body wind minus measured body velocity)")
     outs = [o for o in (outputs or model.outputs) if all(o in df for df in tables)]
     if not outs:
         raise IdentificationError("the gust flights measure none of the model's outputs")
@@ -317,19 +360,19 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
                                     window_s=window_s, input_delay_s=delays)
         elif meth == "frequency":
             fits[meth] = fit_e_frequency(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
-                                         w_max_rad_s=w_max_rad_s)
+                                         w_max_rad_s=w_max_rad_s, E_hold=E_physical)
         else:
             raise IdentificationError(f"unknown gust method {meth!r} (frequency, time)")
     hold: dict[str, VerificationResult] = {}
-    notes: list[str] = []
     if holdout is not None:
-        hdf = holdout.uniform if hasattr(holdout, "uniform") else holdout
+        hdf = flight_table(holdout, rate_hz=rate_hz)
         require_wind(hdf, "held-out gust flight")
-        hdf = body_wind(hdf)
+        hdf = body_wind(hdf, relative=bool(relative_wind))
         for meth, fit in fits.items():
-            hold[meth] = verify(_with_wind_model(model, fit.E), hdf, outputs=outs, window_s=window_s, hold="linear")
+            hold[meth] = verify(_with_wind_model(model, fit.E), hdf, outputs=outs, window_s=window_s, hold="linear",
+                                rate_hz=None)
         hold["none"] = verify(_with_wind_model(model, np.zeros((len(model.states), 3))), hdf, outputs=outs,
-                              window_s=window_s, hold="linear")
+                              window_s=window_s, hold="linear", rate_hz=None)
         chosen = min(fits, key=lambda k: hold[k].tic_mean)
     else:
         chosen = "time" if "time" in fits else next(iter(fits))

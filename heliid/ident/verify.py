@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import io
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
+import pandas as pd
 import scipy.stats
 
-from heliid.errors import IdentificationError
+from heliid.errors import DataQualityWarning, IdentificationError
 from heliid.ident.time import OutputError, matrix_structure
 
 __all__ = ["tic", "j_rms", "residual_analysis", "ResidualAnalysis", "verify", "VerificationResult",
@@ -200,8 +202,11 @@ class VerificationResult:
         return buf.getvalue()
 
 
-def flight_table(flight: Any, t_start: float | None = None, t_end: float | None = None):
-    """The flight's uniform table (a Flight or a DataFrame) cut to [t_start, t_end], psi unwrapped."""
+def flight_table(flight: Any, t_start: float | None = None, t_end: float | None = None,
+                 rate_hz: float | None = 50.0):
+    """The flight's uniform table (a Flight or a DataFrame) cut to [t_start, t_end], psi unwrapped, and
+    decimated (zero-phase FIR anti-alias filter, scipy.signal.decimate) to about ``rate_hz`` if faster:
+    time-domain fits need no 200 Hz and run in proportion to the samples."""
     df = flight.uniform if hasattr(flight, "uniform") else flight
     if "time" not in df:
         raise IdentificationError("flight table has no 'time' column")
@@ -214,8 +219,31 @@ def flight_table(flight: Any, t_start: float | None = None, t_end: float | None 
     out = df[sel].reset_index(drop=True).copy()
     if len(out) < 10:
         raise IdentificationError(f"flight segment [{t_start}, {t_end}] s has only {len(out)} samples")
+    num = [c for c in out.columns if np.issubdtype(out[c].dtype, np.number)]
+    good = np.all(np.isfinite(np.asarray(out[num], float)), axis=1)
+    if not good.any():
+        raise IdentificationError("flight table has no row without missing values")
+    a, b = int(np.argmax(good)), len(good) - int(np.argmax(good[::-1]))
+    out = out.iloc[a:b].reset_index(drop=True)  # streams start and stop at slightly different times
+    if not good[a:b].all():
+        bad = [c for c in num if out[c].isna().any()]
+        warnings.warn(f"flight table: {int((~good[a:b]).sum())} rows with gaps in {', '.join(bad)} "
+                      "interpolated linearly for time-domain identification", DataQualityWarning, stacklevel=2)
+        out[bad] = out[bad].interpolate(limit_direction="both")
     if "psi" in out:
         out["psi"] = np.unwrap(np.asarray(out["psi"], float))
+    dt = float(np.median(np.diff(out["time"])))
+    q = int(np.floor(1.0 / (dt * rate_hz) + 1e-9)) if rate_hz else 1
+    if q > 1 and len(out) > 30 * q:
+        import scipy.signal
+
+        cols = [c for c in out.columns if c != "time" and np.issubdtype(out[c].dtype, np.number)]
+        vals = np.asarray(out[cols], float)
+        ok = np.all(np.isfinite(vals), axis=0)
+        dec = {c: scipy.signal.decimate(vals[:, k], q, ftype="fir", zero_phase=True) if ok[k]
+               else vals[::q, k][: (len(vals) + q - 1) // q] for k, c in enumerate(cols)}
+        n = min(len(v) for v in dec.values())
+        out = pd.DataFrame({"time": np.asarray(out["time"], float)[::q][:n], **{c: v[:n] for c, v in dec.items()}})
     return out
 
 
@@ -226,7 +254,8 @@ def _model_trim(model: Any, kind: str, names: Sequence[str]) -> np.ndarray:
 
 def verify(model: Any, flight: Any, outputs: Sequence[str] | None = None, t_start: float | None = None,
            t_end: float | None = None, window_s: float | None | str = "auto", tic_limit: float = TIC_LIMIT,
-           state_bias: bool = True, max_lag: int = 25, hold: str = "zoh") -> VerificationResult:
+           state_bias: bool = True, max_lag: int = 25, hold: str = "zoh", rate_hz: float | None = 50.0
+           ) -> VerificationResult:
     """Verify ``model`` (an IdentifiedModel) on ``flight`` (Flight or uniform DataFrame), see module docstring.
 
     outputs : model outputs to compare (default: every model output the flight measures).
@@ -234,7 +263,7 @@ def verify(model: Any, flight: Any, outputs: Sequence[str] | None = None, t_star
     hold : how inputs behave between samples: "zoh" (logged actuator commands, piecewise constant) or
         "linear" (samples of a continuous signal); see :func:`heliid.ident.time.simulate_linear`.
     """
-    df = flight_table(flight, t_start, t_end)
+    df = flight_table(flight, t_start, t_end, rate_hz)
     outs = [o for o in (outputs or model.outputs)]
     unknown = [o for o in outs if o not in model.outputs]
     if unknown:
