@@ -127,7 +127,7 @@ def aligned_uniform(tables: dict[str, pd.DataFrame], rate_hz: float = 200.0) -> 
 
 
 def _frame(a: np.ndarray, names: list[str]) -> pd.DataFrame:
-    return pd.DataFrame({n: a[:, j] for j, n in enumerate(names)})
+    return pd.DataFrame(a, columns=names, copy=False)
 
 
 def body_velocity(gps: pd.DataFrame, att: pd.DataFrame) -> pd.DataFrame:

@@ -106,7 +106,7 @@ def test_logged_actuators_are_stabilizer_output_plus_excitation():
         meas[6:9] = A[np.searchsorted(att["time"], t, side="right") - 1]
         meas[9:15] = I[np.searchsorted(imu["time"], t, side="right") - 1]
         meas[15] = -meas[2]
-        lqr_step(float(t), meas, np.ascontiguousarray(REF[i]), state, prm, u)
+        lqr_step(float(t), meas, np.array(REF[i]), state, prm, u)  # a writable copy (pandas views are read-only)
         expected = np.clip(u + exc[i], r.meta["u_min"], r.meta["u_max"])
         np.testing.assert_allclose(U[i], expected, rtol=0, atol=1e-12)
     # the doublet is visible in the commanded lateral cyclic
