@@ -155,3 +155,40 @@ def test_ned_wind_frame_is_rotated_body_frame():
     R = rotation_nb(*tp.x[6:9])
     np.testing.assert_allclose(ned.E, body.E @ R.T, rtol=1e-6, atol=1e-8)
     assert ned.disturbances == ["wind_n", "wind_e", "wind_d"]
+
+
+@pytest.mark.parametrize("channel,amp,kw", [(0, 2e-3, dict(height=0.65)), (1, 2e-3, dict(height=0.65)),
+                                            (2, 5e-3, dict(height=0.65)), (3, 5e-4, dict(climb_rate=1.0))])
+def test_linear_step_response_matches_nonlinear_simulation(channel, amp, kw):
+    # small control step from trim: scipy-integrated nonlinear deviation vs the linear model's exact
+    # (matrix-exponential) step response over 0.4 s, errors measured in each state's natural size.
+    # The collective case is trimmed in a climb: at hover eq. 10's climb power has a kink (w = 0), where a
+    # linearization can only give the mean of the climb and descent slopes.
+    from scipy.integrate import solve_ivp
+    from scipy.linalg import expm
+
+    from heliid.model import rhs
+    from heliid.model.linearize import STATE_STEP_SCALE
+
+    tp = trim(PAR, **kw)
+    lin = linearize(PAR, tp)
+    pv = PAR.to_vector()
+    u = tp.u.copy()
+    u[channel] += amp
+    xdot = np.empty(23)
+
+    def f(t, x):
+        rhs(x, u, np.zeros(3), pv, xdot)
+        return xdot.copy()
+
+    t_end = 0.4
+    sol = solve_ivp(f, (0, t_end), tp.x, method="DOP853", rtol=1e-10, atol=1e-12)
+    rhs(tp.x, tp.u, np.zeros(3), pv, xdot)
+    x_ref = tp.x + xdot * t_end                          # the trim itself moves (positions in a climb)
+    dx_nl = (sol.y[:, -1] - x_ref) / STATE_STEP_SCALE
+    n = 23
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n] = lin.A, lin.B[:, channel] * amp
+    dx_lin = (expm(M * t_end) @ np.r_[np.zeros(n), 1.0])[:n] / STATE_STEP_SCALE
+    err = np.abs(dx_nl - dx_lin)
+    assert np.max(err) < 0.03 * np.max(np.abs(dx_lin)), (lin.states[int(np.argmax(err))], err.max())
