@@ -154,10 +154,15 @@ def main() -> None:
           f"perturbed-rhs calls")
 
     # 3. batch of one-minute flights
+    # Monte Carlo style: one stabilizer (designed on the nominal helicopter) flies perturbed helicopters
+    from heliid.sim import BaselineStabilizer
+
+    stab = BaselineStabilizer(p, trim(p, height=5.0))
+    hover = manoeuvres.hover(duration_s=batch_s)
     cases = []
     for s in range(n_batch):
-        cases.append(dict(params=p.replace(mass=p.mass * (1 + 0.05 * np.sin(s))), manoeuvre=manoeuvres.hover(
-            duration_s=batch_s), seed=s, wind=wind.dryden(w20_m_s=5.0, height_m=5.0, duration_s=batch_s, seed=s)))
+        cases.append(dict(params=p.replace(mass=p.mass * (1 + 0.05 * np.sin(s))), manoeuvre=hover, controller=stab,
+                          seed=s, wind=wind.dryden(w20_m_s=5.0, height_m=5.0, duration_s=batch_s, seed=s)))
     tracemalloc.start()
     t0 = time.perf_counter()
     ctxs = [_prepare(**c) for c in cases]
@@ -174,9 +179,10 @@ def main() -> None:
     failed = sum(r.failed for r in results)
     logged = sum(sum(df.memory_usage(index=False).sum() for df in r.tables.values()) for r in results)
     agg = n_batch * batch_s
-    print(f"[3] batch of {n_batch} x {batch_s:.0f} s flights (Dryden, mass +-5 %, own seeds), {failed} failed:")
+    print(f"[3] batch of {n_batch} x {batch_s:.0f} s flights (one LQR stabilizer; Dryden, mass +-5 %, own seeds), "
+          f"{failed} failed:")
     print(f"    compiled batch loop {run_s:.2f} s wall -> {agg / run_s:,.0f}x real time aggregate (target >= 20,000x)")
-    print(f"    set-up (trim, LQR design, Dryden, noise) {prep_s:.2f} s; whole simulate_batch {batch_total:.2f} s "
+    print(f"    set-up (trims, noise draws) {prep_s:.2f} s; whole simulate_batch {batch_total:.2f} s "
           f"-> {agg / batch_total:,.0f}x")
     print(f"    logged tables {logged / 2**20:.0f} MiB; peak traced (numpy/Python) {peak / 2**20:.0f} MiB; "
           f"process peak RSS {_peak_rss_mb():.0f} MiB (target < 2048 MiB)")
