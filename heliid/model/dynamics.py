@@ -220,7 +220,7 @@ def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs):  # pragma: no cove
             Mg += hz * fx - rx * fz
             Ng += rx * fy - ry * fx
 
-    # ---- rigid body (eqs. 5-7): forces, gravity g[-s0, sphi c0, cphi c0] per unit mass (ERRATA eq. 5)
+    # ---- rigid body (eq. 5); force and moment sums (eq. 6, eq. 7); gravity g[-st, sf ct, cf ct] per unit mass
     Fx = X_mr + X_fus + Fgx
     Fy = Y_mr + Y_fus + Y_tr + Fgy
     Fz = Z_mr + Z_fus + Fgz
