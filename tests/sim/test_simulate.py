@@ -235,3 +235,14 @@ def test_aligned_uniform_fallback_interpolates_and_wraps_heading():
     np.testing.assert_allclose(u["p"], u["time"] ** 2, atol=1e-4)
     expected = (3.0 + 0.5 * u["time"] + math.pi) % (2 * math.pi) - math.pi
     np.testing.assert_allclose(np.angle(np.exp(1j * (u["psi"] - expected))), 0.0, atol=1e-9)
+
+
+def test_accelerometer_reads_minus_gravity_in_a_trimmed_hover():
+    """At trim dV/dt = 0 and omega = 0: specific force = -g_body = -g [-s_theta, s_phi c_theta, c_phi c_theta]."""
+    tp = trim(PAPER, height=5.0)
+    r = simulate(PAPER, manoeuvres.hover(duration_s=1.0), controller=OpenLoop(tp.u), initial=tp,
+                 sensors=SensorConfig(noise=False))
+    phi, th = tp.x[6], tp.x[7]
+    expected = -PAPER.g * np.array([-math.sin(th), math.sin(phi) * math.cos(th), math.cos(phi) * math.cos(th)])
+    np.testing.assert_allclose(r.tables["imu"][["ax", "ay", "az"]].to_numpy(), np.tile(expected, (200, 1)), atol=1e-6)
+    np.testing.assert_allclose(r.tables["truth"][["vel_n", "vel_e", "vel_d"]].to_numpy(), 0.0, atol=1e-6)
