@@ -1,1 +1,1 @@
-"""Tests of heliid.model (a package so that test-file names cannot clash with other stages\x27)."""
+"""Tests of heliid.model (a package, so test-file names cannot clash with other stages)."""
