@@ -178,3 +178,31 @@ def test_take_off_and_landing_from_the_ground():
     traj = _rk4(PAR.to_vector(), x2, u_dn, 1e-3, 3000)
     assert -traj[:, 2].min() > PAR.skid_height - 0.05
     assert abs(traj[-1, I["w"]]) < 0.05 and -traj[-1, 2] < PAR.skid_height
+
+
+def test_skid_contact_is_passive():
+    # no air: drop the helicopter tilted and sliding onto the ground; kinetic + potential + spring energy
+    # may only decrease (damping and friction dissipate), and it ends at rest on its skids
+    par = PAR.replace(rho=1e-12, k_beta=0.0)
+    pv = par.to_vector()
+    x = np.zeros(23)
+    x[I["pos_d"]] = -0.35
+    x[I["u"]], x[I["v"]], x[I["phi"]], x[I["theta"]], x[I["r"]] = 0.5, -0.3, 0.05, -0.04, 0.3
+    J = np.diag([par.Jx, par.Jy, par.Jz])
+
+    def energy(x):
+        R = rotation_nb(*x[6:9])
+        kinetic = 0.5 * par.mass * x[3:6] @ x[3:6] + 0.5 * x[9:12] @ J @ x[9:12]
+        potential = par.mass * par.g * (-x[2])          # height = -pos_d
+        spring = 0.0
+        for rx in (par.skid_x, -par.skid_x):
+            for ry in (par.skid_y, -par.skid_y):
+                depth = x[2] + R[2] @ [rx, ry, par.skid_height]
+                spring += 0.5 * par.skid_k * depth**2 if depth > 0 else 0.0
+        return kinetic + potential + spring
+
+    traj = _rk4(pv, x, np.zeros(4), 5e-4, 6000)
+    e = np.array([energy(s) for s in traj])
+    assert np.all(np.diff(e) < 1e-9)                   # never gains energy (measured max +7e-15 J per step)
+    assert e[0] - e[-1] > par.mass * par.g * (0.35 - par.skid_height)   # the drop's energy was dissipated
+    assert np.max(np.abs(traj[-1, 3:6])) < 0.02 and np.max(np.abs(traj[-1, 9:12])) < 0.05
