@@ -1,6 +1,7 @@
 """`validate`: the whole validation of a controller (and its baselines) on a model, into a results folder.
 
-Steps: linear analysis of every controller that has a linear state-feedback description; robustness over
+Steps: linear analysis of every controller that has a linear state-feedback description (the continuous
+design loop, and the discrete observer-based loop as flown when the file carries one); robustness over
 models drawn from the model's covariance; the nonlinear scenario flown by every controller with the same
 seed; optionally a Monte Carlo campaign (perturbed helicopters x wind seeds). The results folder holds
 ``validation.json`` (everything the report shows), CSV tables, decimated flight tables (Parquet) and the
@@ -22,6 +23,7 @@ from heliid._io import atomic_directory, atomic_write_json, to_json_text
 from heliid.errors import HeliidError
 from heliid.validate import figures
 from heliid.validate.campaign import run_campaign
+from heliid.validate.discrete import flown_analysis, has_flown_form
 from heliid.validate.flight import fly_scenario, reference_table
 from heliid.validate.guidelines import check
 from heliid.validate.linear import as_linear_controller, linear_analysis
@@ -93,10 +95,10 @@ def validate(model, controller, baselines=(), scenario: str = "paper", out_dir: 
         "duration_s": sc.duration_s, "seed": int(seed), "controllers": names, "primary": names[0],
         "baselines": names[1:], "controller_files": {n: str(s) if isinstance(s, (str, os.PathLike)) else
                                                       type(s).__name__ for n, s in ctrls.items()}},
-        "linear": {}, "linear_skipped": {}, "robustness": {}, "robustness_skipped": {}, "flights": {},
-        "figures": {}}
+        "linear": {}, "linear_skipped": {}, "linear_flown": {}, "robustness": {}, "robustness_skipped": {},
+        "flights": {}, "figures": {}}
     # ---- linear analysis and robustness
-    analyses, samples = {}, {}
+    analyses, samples, flown = {}, {}, {}
     for n, spec in ctrls.items():
         if isinstance(spec, str) and spec == "stabilizer":
             res["linear_skipped"][n] = "heliid.sim's stabilizer has no state-feedback description on the model's states"
@@ -109,6 +111,10 @@ def validate(model, controller, baselines=(), scenario: str = "paper", out_dir: 
             continue
         analyses[n] = la
         res["linear"][n] = la.to_dict()
+        if has_flown_form(spec):  # the discrete observer-based controller the simulator flies
+            fa = flown_analysis(mdl, spec, name=n, overrides=overrides)
+            flown[n] = fa
+            res["linear_flown"][n] = fa.to_dict()
         if robustness_samples and mdl.covariance and mdl.parameter_map:
             rb = robustness(mdl, lc, n=robustness_samples, seed=seed, overrides=overrides, name=n)
             res["robustness"][n] = rb.to_dict()
@@ -143,12 +149,12 @@ def validate(model, controller, baselines=(), scenario: str = "paper", out_dir: 
             res["campaign"]["checks"][n] = [
                 check("flight_completed", share, f"{n}: {d['failed']} of {d['n']} flights failed", overrides).to_dict()]
     if out_dir is not None:
-        _write(Path(out_dir), res, sc, analyses, samples, flights, camp_df)
+        _write(Path(out_dir), res, sc, analyses, samples, flights, camp_df, flown)
     tick(1.0)
     return res
 
 
-def _write(out: Path, res, sc, analyses, samples, flights, camp_df) -> None:
+def _write(out: Path, res, sc, analyses, samples, flights, camp_df, flown) -> None:
     with atomic_directory(out) as tmp:
         figdir = tmp / "figures"
         figs = res["figures"]
@@ -169,18 +175,23 @@ def _write(out: Path, res, sc, analyses, samples, flights, camp_df) -> None:
         if analyses:
             figs["bode"] = _rel(figures.bode_figure({n: a.curves for n, a in analyses.items()},
                                                     figdir / "bode.png"), tmp)
+        if flown:
+            figs["bode_flown"] = _rel(figures.bode_figure({n: a.curves for n, a in flown.items()},
+                                                          figdir / "bode_flown.png", "as flown (discrete)"), tmp)
         if samples:
             figs["robustness"] = _rel(figures.robustness_figure(samples, figdir / "robustness.png"), tmp)
         if camp_df is not None and len(camp_df):
             figs["campaign"] = _rel(figures.campaign_figure(camp_df, figdir / "campaign.png"), tmp)
         # tables
-        rows = [{"controller": n, **r} for n, la in res["linear"].items() for r in la["loops"]]
+        rows = [{"controller": n, "loop": "design", **r} for n, la in res["linear"].items() for r in la["loops"]]
+        rows += [{"controller": n, "loop": "as flown", **r} for n, la in res["linear_flown"].items()
+                 for r in la["loops"]]
         if rows:
             pd.DataFrame(rows).to_csv(tmp / "linear_loops.csv", index=False)
         rows = [{"controller": n, **r} for n, f in res["flights"].items() for r in f["phases"]]
         pd.DataFrame(rows).to_csv(tmp / "flight_metrics.csv", index=False)
         checks = []
-        for sec in ("linear", "robustness", "flights"):
+        for sec in ("linear", "linear_flown", "robustness", "flights"):
             for n, d in res[sec].items():
                 checks += [{"section": sec, "controller": n, **c} for c in d.get("checks", [])]
         pd.DataFrame(checks).to_csv(tmp / "checks.csv", index=False)

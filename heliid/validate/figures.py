@@ -131,7 +131,7 @@ def path_figure(flights, path, wind_from_deg: float | None = None, reference=Non
     return _save(fig, path)
 
 
-def bode_figure(curves: dict[str, dict[str, Any]], path) -> Path:
+def bode_figure(curves: dict[str, dict[str, Any]], path, title: str = "design loop") -> Path:
     """Loop gains broken at each actuator (magnitude, phase, margins) and attitude responses, per controller."""
     plt = _plt()
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
@@ -156,7 +156,7 @@ def bode_figure(curves: dict[str, dict[str, Any]], path) -> Path:
     axes[0].legend(fontsize=6, ncol=3)
     axes[2].legend(fontsize=6, ncol=3)
     axes[0].set_ylim(-80, 60)
-    fig.suptitle("Loops broken at the actuators (loop-at-a-time) and attitude responses")
+    fig.suptitle(f"Loops broken at the actuators (loop-at-a-time) and attitude responses: {title}")
     return _save(fig, path)
 
 

@@ -114,6 +114,7 @@ def summary_rows(res: dict[str, Any]) -> tuple[list[str], list[dict[str, Any]]]:
 
     for ctrl in names:
         add("linear", res.get("linear", {}).get(ctrl, {}).get("checks", []), ctrl)
+        add("linear as flown", res.get("linear_flown", {}).get(ctrl, {}).get("checks", []), ctrl)
         add("robustness", res.get("robustness", {}).get(ctrl, {}).get("checks", []), ctrl)
         add("flight", res.get("flights", {}).get(ctrl, {}).get("checks", []), ctrl)
         add("monte carlo", res.get("campaign", {}).get("checks", {}).get(ctrl, []), ctrl)
@@ -182,9 +183,27 @@ def _sections(res: dict[str, Any]) -> list[tuple[str, list[tuple[str, list[str],
             f"{html.escape(', '.join(meta.get('baselines', [])) or 'none')}. Each cell: verdict (worst value over "
             "all channels / phases) and where it fails.")
     out.append(("Summary", [("pass/fail per guideline, controller vs baselines", header, rows)], [], text))
-    # linear
+    # linear: the design loop, then the loop as flown
+    for key, sec_title, fig_prefix, note in (
+            ("linear", "Linear analysis (design loop)", "bode", "Continuous design loop: u = F x + G r on all "
+             "model states (eq. 22), as the controller was designed."),
+            ("linear_flown", "Linear analysis (as flown)", "bode_flown", "The discrete observer-based controller "
+             "exported in CONTROLLER.json, on the model sampled at the controller rate: what the simulator flies. "
+             "Sensor break points are the measured states.")):
+        tabs = _linear_tables(res.get(key, {}))
+        if tabs:
+            out.append((sec_title, tabs, [k for k in figs if k == fig_prefix], note))
+    skipped = {**res.get("linear_skipped", {})}
+    if skipped:
+        out.append(("Linear analysis not done", [("why", ["controller", "reason"], [[k, v] for k, v in
+                                                                                   skipped.items()])], [], ""))
+    _robust_and_rest(res, figs, out)
+    return out
+
+
+def _linear_tables(lin: dict[str, Any]) -> list:
     tabs = []
-    for n, la in res.get("linear", {}).items():
+    for n, la in lin.items():
         lrows = [[r["break"], r["channel"], r["gm_db"], r["pm_deg"], r["w_pm"], r["disk_gm_db"], r["disk_pm_deg"]]
                  for r in la.get("loops", [])]
         tabs.append((f"{n}: loop-at-a-time margins", ["break", "channel", "GM [dB]", "PM [deg]", "w_c [rad/s]",
@@ -204,8 +223,10 @@ def _sections(res: dict[str, Any]) -> list[tuple[str, list[tuple[str, list[str],
         tabs.append((f"{n}: closed-loop poles; H-inf wind -> {'/'.join(h.get('outputs', []))} = "
                      f"{_fmt(h.get('value'))} at {_fmt(h.get('w_peak'))} rad/s (design gamma "
                      f"{_fmt(h.get('design_gamma'))})", ["pole", "w_n [rad/s]", "zeta"], prow))
-    if tabs:
-        out.append(("Linear analysis", tabs, [k for k in figs if k.startswith("bode")], ""))
+    return tabs
+
+
+def _robust_and_rest(res, figs, out) -> None:
     # robustness
     tabs = []
     for n, rb in res.get("robustness", {}).items():
@@ -246,7 +267,6 @@ def _sections(res: dict[str, Any]) -> list[tuple[str, list[tuple[str, list[str],
                       f"{camp.get('n_seeds')} wind seeds per controller), back-end {camp.get('backend')}; {fails}",
                       ["controller", "metric", "median", "p95", "max"], crows)],
                     [k for k in figs if k.startswith("campaign")], ""))
-    return out
 
 
 def load_results(results_dir) -> dict[str, Any]:

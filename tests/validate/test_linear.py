@@ -233,3 +233,35 @@ def test_unstable_closed_loop_fails_the_checks():
     res = linear_analysis(model, ctrl)
     assert not res.stable
     assert [c.passed for c in res.checks if c.name == "closed_loop_stable"] == [False]
+
+
+def test_loop_gain_margins_match_a_closed_loop_eigenvalue_sweep():
+    """Independent oracle: scale one loop by k and find where the closed loop goes unstable."""
+    model = attitude_plant(coupling=0.8, delay_s=0.0)
+    ctrl = lqr_controller(model, rho=6.0)
+    # two cascaded first-order servo lags (15 rad/s) in each input make the gain margins finite
+    n, a = len(STATES), 15.0
+    A = np.block([[model.A, model.B[:, :3], np.zeros((n, 3))],
+                  [np.zeros((3, n)), -a * np.eye(3), a * np.eye(3)],
+                  [np.zeros((3, n + 3)), -a * np.eye(3)]])
+    B = np.vstack([np.zeros((n + 3, 3)), a * np.eye(3)])
+    names = STATES + ["s_lat", "s_lon", "s_ped", "t_lat", "t_lon", "t_ped"]
+    from heliid.ident import IdentifiedModel
+
+    plant = IdentifiedModel(A=A, B=np.hstack([B, np.zeros((n + 6, 1))]), C=np.eye(n + 6), D=np.zeros((n + 6, 4)),
+                            states=names, inputs=model.inputs, outputs=names)
+    F = np.hstack([ctrl.F, np.zeros((3, 6))])
+    lc = LinearController(F=F, states=names, inputs=model.inputs[:3])
+    res = linear_analysis(plant, lc, w=freq.frequency_grid(1e-2, 1e4, 4000))
+    assert res.stable
+    rows = {(r["break"], r["channel"]): r for r in res.loops}
+    ks = np.exp(np.linspace(np.log(0.05), np.log(20.0), 4001))
+    for i, nm in enumerate(model.inputs[:3]):
+        def unstable(k, i=i):
+            Kc = np.eye(3)
+            Kc[i, i] = k
+            return np.max(np.linalg.eigvals(A + B @ Kc @ F).real) >= 0
+
+        up = next((k for k in ks if k > 1 and unstable(k)), None)
+        r = rows["actuator", nm]
+        assert up is not None and 10 ** (r["gm_up_db"] / 20) == pytest.approx(up, rel=3e-3)

@@ -70,7 +70,7 @@ def test_report_html_is_self_contained_and_starts_with_the_summary(results):
     assert "<link" not in text and "<script" not in text
     assert text.count("data:image/png;base64,") >= 5
     first_h2 = re.findall(r"<h2>(.*?)</h2>", text)
-    assert first_h2[0] == "Summary" and "Linear analysis" in first_h2 and "Nonlinear flights" in first_h2
+    assert first_h2[0] == "Summary" and "Linear analysis (design loop)" in first_h2 and "Nonlinear flights" in first_h2
     summary = text.split("<h2>Summary</h2>")[1].split("<h2>")[0]
     assert "<table>" in summary and "gain_margin_db" in summary and ">a<" in summary and ">b<" in summary
     md = md_path.read_text()

@@ -57,3 +57,48 @@ def test_validate_flies_the_files_with_the_same_seed(designs, tmp_path):
     assert set(res["flights"]) == {"hinf_ppc", "lqr", "pid"}
     assert all(res["flights"][n]["phases"] for n in res["flights"])
     assert (tmp_path / "res" / "figures" / "fig6_outer_loop.png").is_file()
+
+
+def _gain_sweep_limits(rho_of_k):
+    """Smallest gain factor above 1 and largest below 1 at which the closed loop goes unstable (None if none)."""
+    ks = np.exp(np.linspace(np.log(0.02), np.log(50.0), 1201))
+    r = np.array([rho_of_k(k) for k in ks])
+    i1 = int(np.argmin(np.abs(ks - 1.0)))
+    assert r[i1] < 0  # nominal stable
+    up = next((ks[i] for i in range(i1, ks.size) if r[i] >= 0), None)
+    dn = next((ks[i] for i in range(i1, -1, -1) if r[i] >= 0), None)
+    return up, dn
+
+
+def test_flown_gain_margins_match_a_closed_loop_eigenvalue_sweep(designs):
+    """Independent oracle: scale one measured channel of the discrete loop by k, find where |z|max crosses 1."""
+    from heliid.validate.discrete import _zoh, flown_analysis
+
+    model, paths = designs
+    d = json.loads(paths["hinf_ppc"].read_text())
+    disc = d["discrete"]
+    h = 1.0 / disc["rate_hz"]
+    Ak, Bk, Ck, Dk = (np.asarray(disc[k]) for k in ("Ak", "Bk", "Ck", "Dk"))
+    meas = d["observer"]["measured"]
+    Cm = np.zeros((6, 9))
+    for k, s in enumerate(meas):
+        Cm[k, model.states.index(s)] = 1.0
+    Ad, Bd = _zoh(model.A, model.B[:, :3], h)
+    fa = flown_analysis(model, paths["hinf_ppc"])
+    rows = {(r["break"], r["channel"]): r for r in fa.loops}
+    step = np.exp(np.log(50 / 0.02) / 1200)  # sweep resolution
+    for j, nm in enumerate(meas):
+        def rho(k, j=j):
+            Kc = np.eye(6)
+            Kc[j, j] = k
+            A = np.block([[Ad + Bd @ Dk[:, :6] @ Kc @ Cm, Bd @ Ck], [Bk[:, :6] @ Kc @ Cm, Ak]])
+            return np.max(np.abs(np.linalg.eigvals(A))) - 1.0
+
+        up, dn = _gain_sweep_limits(rho)
+        r = rows["sensor", nm]
+        if up is None:
+            assert r["gm_up_db"] > 20 * np.log10(50.0) - 0.1
+        else:
+            assert 10 ** (r["gm_up_db"] / 20) == pytest.approx(up, rel=step - 1 + 1e-3)
+        if dn is not None:
+            assert 10 ** (-r["gm_down_db"] / 20) == pytest.approx(dn, rel=step - 1 + 1e-3)

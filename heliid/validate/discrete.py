@@ -1,0 +1,196 @@
+"""The attitude loop *as flown*: the discrete controller exported in CONTROLLER.json on the sampled model.
+
+heliid.control's state-feedback controllers fly an observer-based discrete controller (``discrete``:
+Ak, Bk, Ck, Dk at ``rate_hz``) on the measured states only (phi, theta, p, q, r, psi), not the
+continuous full-state ``u = F x`` of the design. Here MODEL.json's A, B, E are sampled with a zero-order
+hold at the controller period h and closed with those matrices, so margins, poles and bandwidths are
+those of what the simulator (and the helicopter) runs:
+
+    x[k+1] = Ad x + Bd du,  y = Cm x,  xk[k+1] = Ak xk + Bk v,  du = Ck xk + Dk v,
+    v = [y (6), r (3), 0, dcol]   (r = the attitude commands phi_out, theta_out of eq. 32)
+
+Frequency responses are evaluated at z = exp(j w h) up to the Nyquist frequency pi/h; input delays of
+the model enter as exp(-j w tau). Loop-at-a-time and multiloop margins use the same definitions as the
+continuous analysis (:mod:`heliid.validate.freq`); discrete poles are mapped to s = ln(z)/h for their
+damping and natural frequency. The wind norm is the peak over the grid (a lower bound of the H-infinity
+norm of the sampled loop).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from heliid.errors import ArtifactError
+from heliid.validate import freq
+from heliid.validate.guidelines import check
+from heliid.validate.linear import ATTITUDE_STATES, RATE_STATES, LinearAnalysis, _damping, _f
+
+__all__ = ["flown_analysis", "has_flown_form"]
+
+
+def _design(controller) -> dict[str, Any]:
+    if isinstance(controller, dict):
+        return controller
+    if isinstance(controller, (str, os.PathLike)):
+        try:
+            return json.loads(Path(controller).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ArtifactError(f"cannot read the controller ({exc})", controller) from None
+    if hasattr(controller, "to_dict"):
+        return controller.to_dict()
+    raise ArtifactError(f"cannot read a discrete controller from a {type(controller).__name__}")
+
+
+def has_flown_form(controller) -> bool:
+    """True if the controller carries a discrete observer-based attitude controller (heliid.control)."""
+    try:
+        d = _design(controller)
+    except ArtifactError:
+        return False
+    disc = d.get("discrete") or {}
+    return all(k in disc for k in ("Ak", "Bk", "Ck", "Dk")) and "observer" in d and "states" in d
+
+
+def _zoh(A, B, h):
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = scipy.linalg.expm(M * h)
+    return E[:n, :n], E[:n, n:]
+
+
+def flown_analysis(model, controller, name: str | None = None, n_w: int = 1200,
+                   overrides: dict[str, float] | None = None) -> LinearAnalysis:
+    """Margins, poles, bandwidth and disturbance rejection of the discrete controller on the sampled model."""
+    d = _design(controller)
+    if not has_flown_form(d):
+        raise ArtifactError("controller has no discrete observer-based form (discrete Ak/Bk/Ck/Dk, observer)")
+    label = f"{name or d.get('name') or d.get('kind', 'controller')} (as flown)"
+    disc = d["discrete"]
+    h = 1.0 / float(disc.get("rate_hz", d.get("rate_hz")))
+    Ak, Bk, Ck, Dk = (np.asarray(disc[k], dtype=float) for k in ("Ak", "Bk", "Ck", "Dk"))
+    states = list(d["states"])
+    measured = list(d["observer"]["measured"])
+    n_y, n_r = len(measured), Bk.shape[1] - len(measured) - 1
+    n_r = min(n_r, 3)
+    inputs = list(d.get("inputs", ["delta_lat", "delta_lon", "delta_ped", "delta_col"]))[:Ck.shape[0]]
+    ms, mi = list(model.states), list(model.inputs)
+    for s in states:
+        if s not in ms:
+            raise ArtifactError(f"controller state {s!r} is not in the model ({', '.join(ms)})")
+    sel_u = [mi.index(u) for u in inputs]
+    n = len(ms)
+    Cm = np.zeros((n_y, n))
+    for k, s in enumerate(measured):
+        Cm[k, ms.index(s)] = 1.0
+    Ad, Bd = _zoh(model.A, model.B[:, sel_u], h)
+    Ky_D, Ky_B = Dk[:, :n_y], Bk[:, :n_y]
+    Kr_D, Kr_B = Dk[:, n_y:n_y + n_r], Bk[:, n_y:n_y + n_r]
+    # closed-loop poles (r = 0, dcol = 0)
+    A_cl = np.block([[Ad + Bd @ Ky_D @ Cm, Bd @ Ck], [Ky_B @ Cm, Ak]])
+    z = np.linalg.eigvals(A_cl)
+    stable = bool(np.max(np.abs(z)) < 1.0)
+    s_eq = np.log(z.astype(complex)) / h
+    wn, zeta = _damping(s_eq)
+    osc = zeta[np.abs(s_eq.imag) > 1e-9]
+    min_zeta = float(osc.min()) if osc.size else float(zeta.min())
+    poles = [{"real": float(p.real), "imag": float(p.imag), "wn_rad_s": float(a), "zeta": float(q),
+              "abs_z": float(abs(zz))} for p, a, q, zz in sorted(zip(s_eq, wn, zeta, z), key=lambda t: (t[0].real,
+                                                                                                       t[0].imag))]
+    # frequency responses at z = e^{j w h}
+    w = freq.frequency_grid(1e-2, 0.999 * math.pi / h, n_w)
+    zw = np.exp(1j * w * h)
+    lam, V = np.linalg.eig(Ad)
+    P = freq.modal_response(lam, V, np.linalg.solve(V, Bd.astype(complex)), zw)  # (n_w, n, m)
+    tau = np.array([float((model.input_delay_s or {}).get(u, 0.0)) for u in inputs])
+    P = P * freq.delay_factors(w, tau)[:, None, :]
+    Py = Cm @ P  # (n_w, n_y, m)
+    lk, Vk = np.linalg.eig(Ak)
+    CkV, Vk_inv = Ck @ Vk, np.linalg.inv(Vk)
+    Ky = freq.modal_response(lk, CkV, Vk_inv @ Ky_B, zw) + Ky_D
+    Kr = freq.modal_response(lk, CkV, Vk_inv @ Kr_B, zw) + Kr_D
+    v_names = [str(x).replace(" ", "") for x in disc.get("inputs", [])]
+    if "wrap(psi-psi_ref)" in v_names and "psi" in measured:
+        # the heading command enters through the sensor channel psi - psi_ref, not a reference column
+        Kr = Kr.copy()
+        Kr[..., 2] = -Ky[..., measured.index("psi")]
+    M_u = Ky @ Py
+    M_y = Py @ Ky
+    L_act, L_sen = freq.loop_at_a_time(M_u), freq.loop_at_a_time(M_y)
+    checks = [check("closed_loop_stable", 1.0 if stable else 0.0, label, overrides),
+              check("min_damping", min_zeta, label, overrides)]
+    loops = []
+    for where, Ls, names in (("actuator", L_act, inputs), ("sensor", L_sen, measured)):
+        for i, nm in enumerate(names):
+            mg = freq.siso_margins(w, Ls[:, i])
+            dm = freq.disk_margin_from_alpha(1.0 / np.max(np.abs(1.0 / (1.0 + Ls[:, i]) - 0.5)))
+            row = {"break": where, "channel": nm, **{k: _f(v) for k, v in mg.items()},
+                   **{k: _f(v) for k, v in dm.items()}}
+            loops.append(row)
+            checks.append(check("gain_margin_db", row["gm_db"] if stable else -math.inf, f"{label} {where} {nm}",
+                                overrides))
+            checks.append(check("phase_margin_deg", row["pm_deg"] if stable else -math.inf,
+                                f"{label} {where} {nm}", overrides))
+    disk = {}
+    for where, M in (("actuator", M_u), ("sensor", M_y)):
+        k = M.shape[-1]
+        S = np.linalg.inv(np.eye(k) - M)
+        mu = freq.mu_upper_diag(S - 0.5 * np.eye(k))
+        alpha = 1.0 / float(np.max(mu)) if stable else 0.0
+        dm = {kk: _f(v) for kk, v in freq.disk_margin_from_alpha(alpha).items()}
+        dm["w_critical"] = float(w[int(np.argmax(mu))])
+        dm["sensitivity_peak_db"] = _f(freq.sensitivity_metrics(w, freq.sigma_max(S))["peak_db"])
+        disk[where] = dm
+        checks.append(check("disk_gain_margin_db", dm["disk_gm_db"], f"{label} multiloop {where}", overrides))
+        if where == "actuator":
+            checks.append(check("sensitivity_peak_db", dm["sensitivity_peak_db"], f"{label} multiloop {where}",
+                                overrides))
+    # wind -> attitudes and rates: grid peak of the sampled loop
+    hinf: dict[str, Any] = {"outputs": [], "value": None, "w_peak": None, "design_gamma": None,
+                            "design_channel": None, "method": "grid peak (discrete)"}
+    if model.E is not None:
+        _, Ed = _zoh(model.A, model.E, h)
+        Pw = freq.modal_response(lam, V, np.linalg.solve(V, Ed.astype(complex)), zw)  # (n_w, n, d)
+        K_full = Ky @ Cm  # (n_w, m, n)
+        X = np.linalg.solve(np.eye(n) - P @ K_full, Pw)  # x = (I - P K)^-1 Pw w
+        zs = [s for s in ATTITUDE_STATES + RATE_STATES if s in ms]
+        T = X[:, [ms.index(s) for s in zs], :]
+        sv = freq.sigma_max(T)
+        j = int(np.argmax(sv))
+        hinf.update(outputs=zs, value=float(sv[j]) if stable else math.inf, w_peak=float(w[j]))
+        checks.append(check("hinf_wind_to_attitude_rates", hinf["value"], f"{label} wind->{'/'.join(zs)}",
+                            overrides))
+    # attitude responses and sensitivities at the attitude sensors
+    tracked = list(d.get("tracked") or ["phi", "theta", "psi"])[:n_r]
+    K_full = Ky @ Cm
+    T = np.linalg.solve(np.eye(n) - P @ K_full, P @ Kr)  # x = (I - P K)^-1 P K_r r
+    axes, att_resp, sens = [], {}, {}
+    for ax in ATTITUDE_STATES:
+        row: dict[str, Any] = {"axis": ax}
+        if ax in tracked and ax in ms:
+            H = T[:, ms.index(ax), tracked.index(ax)]
+            row.update(freq.bandwidth_phase_delay(w, H))
+            row["dc_gain"] = float(np.abs(H[0]))
+            att_resp[ax] = H
+            checks.append(check("attitude_bandwidth", row["bandwidth"], f"{label} {ax}", overrides))
+            checks.append(check("phase_delay_s", row["phase_delay_s"], f"{label} {ax}", overrides))
+        if ax in measured:
+            Sj = 1.0 / (1.0 + L_sen[:, measured.index(ax)])
+            sm = freq.sensitivity_metrics(w, Sj)
+            row.update(drb=_f(sm["drb"]), drp_db=_f(sm["peak_db"]))
+            sens[ax] = Sj
+            checks.append(check("disturbance_rejection_bandwidth", row["drb"], f"{label} {ax}", overrides))
+            checks.append(check("disturbance_rejection_peak_db", row["drp_db"], f"{label} {ax}", overrides))
+        if len(row) > 1:
+            axes.append(row)
+    curves = {"w": w, "L_act": L_act, "L_sen": L_sen, "act_names": inputs, "sen_names": measured,
+              "attitude_response": att_resp, "sensitivity": sens}
+    return LinearAnalysis(label, f"{d.get('kind', '')} discrete {1 / h:g} Hz", poles, loops, disk, hinf, axes,
+                          checks, curves)
