@@ -84,3 +84,20 @@ def test_no_trim_beyond_limits():
         trim(PAR, height=0.1)
     with pytest.raises(TrimError):
         trim(PAR, speed_n=60.0)
+
+
+def test_trim_grid_both_rotor_senses():
+    # 540 conditions: ground speeds to 10 m/s in every direction, climb/descent, in and out of ground effect,
+    # two headings, both rotor senses: every one trims to 1e-9 and flies the requested ground velocity
+    import itertools
+
+    xdot = np.empty(23)
+    for sense in (1, -1):
+        par = PAR.replace(rotor_sense=sense)
+        pv = par.to_vector()
+        for sn, se, cr, h, psi in itertools.product((-10, -5, 0, 5, 10), (-10, 0, 10), (-1, 0, 2),
+                                                    (None, 0.65, 3.0), (0.0, 4.77)):
+            tp = trim(par, speed_n=sn, speed_e=se, climb_rate=cr, height=h, psi=psi)
+            rhs(tp.x, tp.u, np.zeros(3), pv, xdot)
+            assert tp.residual < 1e-9
+            np.testing.assert_allclose(xdot[:3], [sn, se, -cr], atol=1e-9)
