@@ -96,9 +96,12 @@ def _residual(z, vel_ned, psi, pos_d, wind, pv, xdot, out):
     return xdot[_ROWS].copy()
 
 
-def trim(params: HelicopterParams, speed_n: float = 0.0, speed_e: float = 0.0, climb_rate: float = 0.0,
+def trim(params: HelicopterParams, speed_n: float = 0.0, speed_e: float = 0.0, *, climb_rate: float = 0.0,
          height: float | None = None, wind_ned=(0.0, 0.0, 0.0), psi: float = 0.0) -> TrimPoint:
     """Trim for steady straight flight with NED ground velocity (speed_n, speed_e, -climb_rate) m/s.
+
+    Arguments after speed_e are keyword-only (``trim(p, height=0.65)``), so a positional height cannot be
+    taken for a climb rate.
 
     height : CG height above ground (m); None = out of ground effect (evaluated at ``OGE_HEIGHT_M``).
     wind_ned : steady wind (m/s, the air's NED velocity). psi : heading (rad).
