@@ -29,8 +29,8 @@ __all__ = ["ControllerDesign", "CONTROLLER_FORMAT", "CONTROLLER_VERSION"]
 
 CONTROLLER_FORMAT = "heliid.controller"
 CONTROLLER_VERSION = 1
-_REQUIRED = {"hinf_ppc": ("F", "G", "discrete", "outer", "thrust", "trim", "gamma"),
-             "lqr": ("F", "G", "discrete", "outer", "thrust", "trim"),
+_REQUIRED = {"hinf_ppc": ("F", "G", "discrete", "outer", "thrust", "trim", "gamma", "navigation"),
+             "lqr": ("F", "G", "discrete", "outer", "thrust", "trim", "navigation"),
              "pid": ("pid", "outer", "thrust", "trim")}
 
 

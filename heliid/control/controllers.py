@@ -63,6 +63,7 @@ class StateFeedbackController(Controller):
             _put(prm, P, "skid", d["skid_height_m"])
             _put(prm, P, "gcol_drop", d["ground"]["collective_drop_rad"])
             _put(prm, P, "gcol_tau", d["ground"]["time_constant_s"])
+            _put(prm, P, "nav_L", d["navigation"]["L"], 4)
         except (KeyError, TypeError, ValueError) as exc:
             raise ArtifactError(f"controller file lacks or mis-sizes {exc}", where=d.kind) from None
         if not np.all(np.isfinite(prm)):

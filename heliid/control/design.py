@@ -136,6 +136,22 @@ def kalman_observer(A, B, E, Cm, h, cfg):
     return Ad, Bd, L
 
 
+DEFAULT_NAVIGATION = {"gps_rate_hz": 10.0, "gps_pos_noise_m": 0.05, "gps_vel_noise_m_s": 0.05,
+                      "accel_psd_m_s2": 0.3}
+
+
+def navigation_gain(cfg):
+    """Steady-state Kalman gain (2x2, row-major [[Lpp, Lpv], [Lvp, Lvv]]) of the per-axis position/velocity
+    filter: prediction with the measured acceleration over one GPS period T, measurement [p, v]."""
+    T = 1.0 / float(cfg["gps_rate_hz"])
+    q = float(cfg["accel_psd_m_s2"]) ** 2  # acceleration error spectral density (m/s^2)^2 s
+    Phi = np.array([[1.0, T], [0.0, 1.0]])
+    Q = q * np.array([[T**3 / 3, T**2 / 2], [T**2 / 2, T]])
+    R = np.diag([float(cfg["gps_pos_noise_m"]) ** 2, float(cfg["gps_vel_noise_m_s"]) ** 2])
+    Pp = sla.solve_discrete_are(Phi.T, np.eye(2), Q, R)
+    return Pp @ np.linalg.inv(Pp + R)
+
+
 def discrete_attitude_controller(Ad, Bd, L, Cm, F, G):
     """(Ak, Bk, Ck, Dk) of the onboard attitude controller; inputs v = [y (6), r (3), dcol], outputs du_att.
 
@@ -279,6 +295,7 @@ def synthesize(model, kind: str = "hinf_ppc", gamma_margin: float = 1.2, gamma: 
     ocfg_s = OuterLoopSettings.from_dict(ocfg)
     check_outer_settings(ocfg_s)
     obs_cfg = {**DEFAULT_OBSERVER, **config.get("observer", {})}
+    nav_cfg = {**DEFAULT_NAVIGATION, **config.get("navigation", {})}
     Cm = np.zeros((len(MEASURED), 9))
     for k, s in enumerate(MEASURED):
         Cm[k, PAPER9_STATES.index(s)] = 1.0
@@ -295,6 +312,8 @@ def synthesize(model, kind: str = "hinf_ppc", gamma_margin: float = 1.2, gamma: 
         "F": F, "G": G, "P": P, "C_out": C_out, "tracked": TRACKED,
         "closed_loop_poles": pole_table(poles),
         "outer": ocfg_s.to_dict(),
+        "navigation": {"kind": "per-axis GPS/accelerometer Kalman filter (predict at the controller rate, "
+                                "correct on each new GPS sample)", "L": navigation_gain(nav_cfg), "settings": nav_cfg},
         "observer": {"kind": "steady-state discrete Kalman filter (ZOH model, measured phi theta p q r psi)",
                      "measured": MEASURED, "Cm": Cm, "L": L, "settings": obs_cfg},
         "discrete": {"rate_hz": float(rate_hz), "method": "zoh (scipy.signal.cont2discrete)", "Ad": Ad, "Bd": Bd,

@@ -126,11 +126,13 @@ SF_PARAMS, SF_NPARAMS = _layout([
     ("m", 3), ("c", 3), ("k", 3), ("p", 3), ("tau_inf", 3), ("tau0_min", 3), ("int_max", 3),
     ("e_max", 1), ("tau0_factor", 1), ("tilt_max", 1), ("spec_min", 1), ("spec_max", 1), ("g", 1),
     ("spec_trim", 1), ("z_col", 1), ("h", 1), ("skid", 1), ("gcol_drop", 1), ("gcol_tau", 1),
+    ("nav_L", 4),
 ])
 SF_LOG = ["phi_out", "theta_out", "psi_out", "delta_col", "e_x", "e_y", "e_z", "tau_x", "tau_y", "tau_z",
           "bound_violations", "first_violation_t", "a_s_est", "b_s_est", "yaw_int_est", "engaged", "tau0_raised"]
 SF_STATE, SF_NSTATE = _layout([(n, 1) for n in SF_LOG] + [("integ", 3), ("t0", 1), ("tau0", 3), ("xhat", NX),
-                                                           ("gcol", 1), ("sat", 1)])
+                                                           ("gcol", 1), ("sat", 1),
+                                                           ("nav", 6), ("gps_last", 6), ("nav_init", 1)])
 _P = SF_PARAMS
 _S = SF_STATE
 P_UT, P_XT, P_AK, P_BK, P_CK, P_DK = _P["ut"], _P["xt"], _P["Ak"], _P["Bk"], _P["Ck"], _P["Dk"]
@@ -142,6 +144,7 @@ P_STRIM, P_ZCOL, P_H, P_SKID, P_GDROP, P_GTAU = _P["spec_trim"], _P["z_col"], _P
     _P["gcol_drop"], _P["gcol_tau"]
 S_VIOL, S_FIRST, S_ENG, S_T0R = _S["bound_violations"], _S["first_violation_t"], _S["engaged"], _S["tau0_raised"]
 S_INT, S_T0, S_TAU0, S_XH, S_GCOL, S_SAT = _S["integ"], _S["t0"], _S["tau0"], _S["xhat"], _S["gcol"], _S["sat"]
+P_NAVL, S_NAV, S_GPS, S_NAVI = _P["nav_L"], _S["nav"], _S["gps_last"], _S["nav_init"]
 
 
 @njit(cache=True)
@@ -157,17 +160,54 @@ def _ground_ease(t, ref, state, prm, s_gcol, p_skid, p_gdrop, p_gtau, h):  # pra
     return on_ground
 
 
+@njit(cache=True)
+def navigation_update(meas, state, prm, h, g):  # pragma: no cover - compiled
+    """GPS/accelerometer fusion (the paper's "GPS fused with integrated velocity"): NED position and velocity.
+
+    Predict every step with the accelerometer rotated to NED (R_nb f_b + g e_z); when a new GPS sample
+    arrives (any of its six values changed), correct with the steady-state Kalman gain nav_L (2x2 per
+    axis, measurement [position, velocity]).
+    """
+    if state[S_NAVI] == 0.0:
+        for j in range(6):
+            state[S_NAV + j] = meas[j]
+            state[S_GPS + j] = meas[j]
+        state[S_NAVI] = 1.0
+    phi, th, psi = meas[6], meas[7], meas[8]
+    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th), math.cos(psi), math.sin(psi)
+    fx, fy, fz = meas[12], meas[13], meas[14]
+    a = (ct * cp * fx + (sf * st * cp - cf * sp) * fy + (cf * st * cp + sf * sp) * fz,  # eq. 2: R_nb f_b
+         ct * sp * fx + (sf * st * sp + cf * cp) * fy + (cf * st * sp - sf * cp) * fz,
+         -st * fx + sf * ct * fy + cf * ct * fz + g)
+    for i in range(3):
+        state[S_NAV + i] += h * state[S_NAV + 3 + i] + 0.5 * h * h * a[i]
+        state[S_NAV + 3 + i] += h * a[i]
+    new = False
+    for j in range(6):
+        if meas[j] != state[S_GPS + j]:
+            new = True
+    if new:
+        for i in range(3):
+            dp = meas[i] - state[S_NAV + i]
+            dv = meas[3 + i] - state[S_NAV + 3 + i]
+            state[S_NAV + i] += prm[P_NAVL] * dp + prm[P_NAVL + 1] * dv
+            state[S_NAV + 3 + i] += prm[P_NAVL + 2] * dp + prm[P_NAVL + 3] * dv
+        for j in range(6):
+            state[S_GPS + j] = meas[j]
+
+
 @njit(STEP_SIGNATURE, cache=True)
 def state_feedback_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - compiled
     h = prm[P_H]
     on_ground = _ground_ease(t, ref, state, prm, S_GCOL, P_SKID, P_GDROP, P_GTAU, h)
     psi = meas[8]
+    navigation_update(meas, state, prm, h, prm[P_G])
     err_p = np.empty(3)
     err_v = np.empty(3)
     acc = np.empty(3)
     for i in range(3):
-        err_p[i] = meas[i] - ref[i]
-        err_v[i] = meas[3 + i] - ref[3 + i]
+        err_p[i] = state[S_NAV + i] - ref[i]
+        err_v[i] = state[S_NAV + 3 + i] - ref[3 + i]
         acc[i] = ref[6 + i]
     f = np.empty(3)
     att = np.empty(3)

@@ -27,6 +27,7 @@ Per axis i of the heading frame (x forward, y right, z down):
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -47,11 +48,14 @@ class OuterLoopSettings:
     c: list[float] = field(default_factory=lambda: [1.1, 1.1, 1.1])      # 1/s, convergence rate (eq. 27)
     k: list[float] = field(default_factory=lambda: [0.16, 0.13, 0.06])   # m/s (K = k / ((1 - e^2) tau))
     p: list[float] = field(default_factory=lambda: [0.3, 0.4, 0.7])      # 1/s, integral gain (eq. 31)
-    pos_allow_m: list[float] = field(default_factory=lambda: [0.6, 0.6, 0.15])  # steady band -> tau_inf
-    tau0_min: list[float] = field(default_factory=lambda: [1.5, 1.5, 1.0])  # m/s
+    pos_allow_m: list[float] = field(default_factory=lambda: [0.3, 0.3, 0.08])  # steady band -> tau_inf
+    tau0_min: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.4])  # m/s
     tau0_factor: float = 1.5
     e_max: float = 0.995            # atanh argument clamp
-    integral_max: list[float] = field(default_factory=lambda: [20.0, 20.0, 20.0])  # s
+    # p_i * integral is clamped to integral_share * atanh(e_max): the proportional barrier term can then
+    # always override a wound-up integral (K(e) multiplies both, so a larger integral would flip the sign
+    # of the correction right at the bound)
+    integral_share: float = 0.5
     tilt_max_rad: float = 0.35
     spec_min_m_s2: float = 3.0      # body-z specific-force range the thrust model may ask for
     spec_max_m_s2: float = 16.0
@@ -60,20 +64,26 @@ class OuterLoopSettings:
     def tau_inf(self) -> list[float]:
         return [mi * a for mi, a in zip(self.m, self.pos_allow_m)]
 
+    @property
+    def integral_max(self) -> list[float]:
+        lim = self.integral_share * math.atanh(self.e_max)
+        return [lim / pi if pi > 0 else 0.0 for pi in self.p]
+
     def to_dict(self) -> dict:
-        return {**asdict(self), "tau_inf": self.tau_inf}
+        return {**asdict(self), "tau_inf": self.tau_inf, "integral_max": self.integral_max}
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "OuterLoopSettings":
         d = dict(d or {})
         d.pop("tau_inf", None)
+        d.pop("integral_max", None)
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(d) - known)
         if unknown:
             raise SynthesisError(f"unknown outer-loop settings {', '.join(unknown)}; known: {', '.join(sorted(known))}",
                                  where="outer")
         s = cls(**d)
-        for name in ("m", "c", "k", "p", "pos_allow_m", "tau0_min", "integral_max"):
+        for name in ("m", "c", "k", "p", "pos_allow_m", "tau0_min"):
             v = getattr(s, name)
             if not (isinstance(v, (list, tuple)) and len(v) == 3):
                 raise SynthesisError(f"outer.{name} must be a list of 3 numbers (x, y, z)", where="outer")
@@ -95,9 +105,9 @@ def check_outer_settings(s: OuterLoopSettings) -> None:
             raise SynthesisError(f"outer loop axis {axes[i]}: need k > 0, p >= 0, c > 0, tau0_min > tau_inf",
                                  where="outer")
     if not (0 < s.e_max < 1 and s.tau0_factor > 1 and 0 < s.tilt_max_rad < 1.2
-            and 0 < s.spec_min_m_s2 < s.spec_max_m_s2):
+            and 0 < s.spec_min_m_s2 < s.spec_max_m_s2 and 0 <= s.integral_share < 1):
         raise SynthesisError("outer loop: need 0 < e_max < 1, tau0_factor > 1, 0 < tilt_max < 1.2 rad, "
-                             "0 < spec_min < spec_max", where="outer")
+                             "0 < spec_min < spec_max, 0 <= integral_share < 1", where="outer")
 
 
 def performance_function(t, tau0, tau_inf, c):

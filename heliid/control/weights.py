@@ -37,12 +37,12 @@ __all__ = ["DEFAULT_STATE_ALLOW", "DEFAULT_INPUT_ALLOW", "bryson_weights", "load
 
 #: allowable deviation per state of the paper9 model (rad, rad/s; yaw_int in rad of gyro-integrator output)
 DEFAULT_STATE_ALLOW: dict[str, float] = {
-    "phi": 0.05, "theta": 0.05, "p": 0.5, "q": 0.5, "a_s": 0.05, "b_s": 0.05, "r": 0.5, "yaw_int": 0.5,
+    "phi": 0.02, "theta": 0.02, "p": 0.5, "q": 0.5, "a_s": 0.05, "b_s": 0.05, "r": 0.5, "yaw_int": 0.5,
     "psi": 0.05,
 }
 #: allowable deviation per attitude input (rad of servo input)
 DEFAULT_INPUT_ALLOW: dict[str, float] = {"delta_lat": 0.04, "delta_lon": 0.04, "delta_ped": 0.1}
-CONFIG_SECTIONS = ("weights", "outer", "observer", "pid", "synthesis")
+CONFIG_SECTIONS = ("weights", "outer", "observer", "navigation", "pid", "synthesis")
 
 
 def bryson_weights(states: list[str], inputs: list[str], state_allow: dict[str, float] | None = None,

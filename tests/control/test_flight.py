@@ -24,15 +24,32 @@ def test_hover_in_fan_gust_holds_position(designs, kind, tmp_path):
     assert not r.failed, r.failure
     tr = r.tables["truth"]
     horiz = np.hypot(tr["pos_n"], tr["pos_e"])
-    assert horiz.max() < 1.0
-    assert np.abs(tr["pos_d"] + 5.0).max() < 0.5
+    # the 3 m/s side gust: the prescribed-performance loops hold tighter than the cascaded PID
+    assert horiz.max() < (1.0 if kind == "pid" else 0.3)
+    assert np.abs(tr["pos_d"] + 5.0).max() < (0.5 if kind == "pid" else 0.25)
     if kind != "pid":
         ct = r.tables["controller"]
         assert {"phi_out", "theta_out", "psi_out", "delta_col", "bound_violations"} <= set(ct.columns)
+        quiet = ct["time"] < 2.0  # before the gust the prescribed bounds hold
+        assert ct["bound_violations"][quiet].max() == 0
+
+
+def test_still_air_hover_keeps_prescribed_bounds(designs):
+    from heliid.model import HelicopterParams
+    from heliid.sim import simulate
+
+    r = simulate(HelicopterParams.paper(), "hover", controller=load_controller(designs["hinf_ppc"]),
+                 duration_s=20.0, seed=5)
+    ct = r.tables["controller"]
+    assert ct["bound_violations"].iloc[-1] == 0 and ct["first_violation_t"].iloc[-1] == -1
+    assert ct["engaged"].iloc[-1] == 1
+    tau = ct[["tau_x", "tau_y", "tau_z"]].to_numpy()
+    assert np.all(np.diff(tau, axis=0) <= 1e-12)  # eq. 27: performance functions decrease monotonically
+    np.testing.assert_allclose(tau[-1], designs["hinf_ppc"]["outer"]["tau_inf"], rtol=1e-3)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["hinf_ppc", "pid"])
+@pytest.mark.parametrize("kind", ["hinf_ppc", "lqr", "pid"])
 def test_takeoff_and_landing(kind):
     from heliid.model import HelicopterParams, linearize, trim
     from heliid.sim import build_manoeuvre, simulate
@@ -46,5 +63,8 @@ def test_takeoff_and_landing(kind):
     t = tr["time"].to_numpy()
     h = tr["height"].to_numpy()
     hover = (t > 9.0) & (t < 13.0)
-    assert np.abs(h[hover] - 0.65).max() < 0.2  # took off and reached the hover height
-    assert h[-1] < 0.25  # landed again
+    assert np.abs(h[hover] - 0.65).max() < 0.1  # took off and reached the hover height
+    assert np.hypot(tr["pos_n"], tr["pos_e"]).max() < 0.3
+    turned = (t > 24.0) & (t < 30.0)  # hover after the turn, before the landing starts
+    assert np.abs(tr["psi"].to_numpy()[turned] - np.radians(273.5 - 360)).max() < 0.1  # turned to 273.5 deg
+    assert h[-1] < 0.21  # landed again (standing on the skids, CG 0.20 m above ground)
