@@ -101,7 +101,8 @@ def main() -> None:
     t_rich = _best(lambda: linearize(p, hover, method="richardson"), 3)
     print(f"trim hover: {t_trim * 1e3:.1f} ms (first call incl. JIT cache load {t_trim_first * 1e3:.0f} ms); "
           f"trim 10 m/s: {t_trim_fwd * 1e3:.1f} ms")
-    print(f"linearize (central, 60 evals pairs): {t_lin * 1e3:.1f} ms; richardson check: {t_rich * 1e3:.1f} ms")
+    print(f"linearize (central: 30 columns, 60 rhs evaluations): {t_lin * 1e3:.1f} ms; "
+          f"richardson check: {t_rich * 1e3:.1f} ms")
     s = hover.summary()
     print("hover trim: " + ", ".join(f"{k} {s[k]:.3f}" for k in ("collective_pitch_deg", "v_induced_m_s",
                                                                  "torque_N_m", "tail_thrust_N", "phi_deg")))
