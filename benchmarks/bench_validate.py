@@ -53,18 +53,38 @@ def lqr_on(m):
 
 
 def three_controllers():
+    """H-infinity + PPC, LQR and PID controllers from heliid.control on the physical paper9 model."""
+    import tempfile
+    from pathlib import Path
+
     try:
-        from heliid.control import load_controller, synthesize  # noqa: F401
+        from heliid.control import synthesize
     except ImportError:
-        from heliid.model import HelicopterParams, trim
+        try:
+            from heliid.control.design import synthesize
+        except ImportError:
+            synthesize = None
+    from heliid.model import HelicopterParams, linearize, trim
+
+    p = HelicopterParams.paper()
+    tp = trim(p, height=0.65)
+    if synthesize is None:
         from heliid.sim import BaselineStabilizer
 
-        p = HelicopterParams.paper()
-        tp = trim(p, height=0.65)
-        print("controllers: three BaselineStabilizers (heliid.control cannot synthesize here yet)")
-        return {f"stabilizer_x{s}": BaselineStabilizer(p, tp, input_size=(0.05 * s, 0.05 * s, 0.1 * s, 0.05 * s))
+        print("controllers: three BaselineStabilizers (heliid.control cannot synthesize here)")
+        return {f"stabilizer_x{s}": BaselineStabilizer(p, tp, input_size=(0.03 * s, 0.03 * s, 0.1 * s, 0.01 * s))
                 for s in (1, 2, 4)}
-    return None
+    from heliid.validate.flight import load_flyable
+
+    model = linearize(p, tp).reduce("paper9").to_model()
+    folder = Path(tempfile.mkdtemp(prefix="bench_validate_"))
+    out = {}
+    for kind in ("hinf_ppc", "lqr", "pid"):
+        path = folder / f"{kind}.json"
+        synthesize(model, kind=kind).save(path)
+        out[kind] = load_flyable(path)
+    print(f"controllers: heliid.control hinf_ppc, lqr, pid designed on the physical paper9 model ({folder})")
+    return out
 
 
 def bench_paper(ctrls) -> None:
@@ -140,12 +160,7 @@ def bench_monte_carlo() -> None:
 
 
 def main() -> None:
-    ctrls = three_controllers()
-    if ctrls is None:
-        from heliid.validate.flight import load_flyable
-
-        ctrls = {"stabilizer": load_flyable("stabilizer")}
-    bench_paper(ctrls)
+    bench_paper(three_controllers())
     bench_robustness()
     bench_monte_carlo()
 

@@ -62,3 +62,19 @@ def test_bad_backend_and_unreachable_scheduler_are_user_errors():
     with pytest.raises(HeliidError, match="scheduler"):
         run_campaign(CASES[:1], noisy_first_order, backend="dask", address="tcp://127.0.0.1:1",
                      connect_timeout_s=1.0)
+
+
+@pytest.mark.slow
+def test_nonlinear_flights_serial_equals_process_pool_equals_dask():
+    """Real short simulator flights (perturbed helicopters x wind seeds) on every back-end."""
+    pytest.importorskip("heliid.sim")
+    from heliid.validate.montecarlo import fly_cases, make_cases
+
+    cases = make_cases({"stab": "stabilizer"}, "one_minus_cos_gust", 4, seed=5, duration_s=6.0, n_seeds=2)
+    serial = run_campaign(cases, fly_cases, batched=True, chunk_size=2)
+    assert serial["sample"].tolist() == [0, 0, 1, 1] and serial["seed"].nunique() == 4
+    assert not serial["failed"].any() and serial["pos_h_rms_cm"].nunique() == 4
+    pool = run_campaign(cases, fly_cases, batched=True, backend="process", workers=2, chunk_size=2)
+    pd.testing.assert_frame_equal(serial, pool)
+    dask = run_campaign(cases, fly_cases, batched=True, backend="dask", workers=1, chunk_size=2)
+    pd.testing.assert_frame_equal(serial, dask)
