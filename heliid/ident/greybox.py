@@ -185,15 +185,20 @@ class GreyBox:
     window_s, settle_s : window length and the start of each window left out of the cost (s).
     max_iter, tol : iteration limit; stop when the relative cost decrease is below tol.
     fd_rel : relative forward-difference step of the parameters.
-    sim_dt : integration step (s) of the simulator. rate_hz : rate of the compared outputs.
+    sim_dt : integration step (s) of the simulator; default the largest step <= 2.5 ms that divides the
+        command interval (RK4 at 2.5 ms reproduces 1 ms flights here to ~1e-7 in the estimates).
+    rate_hz : rate of the compared outputs.
     smooth_s : Savitzky-Golay window (s) for the measured initial states and the accelerations.
     colored_lags_s : lag span (s) of the coloured-residual correction of the CR bounds (0: plain Fisher).
+    ground_margin_m : windows in which the CG comes closer than skid_height + this to the ground (skid
+        contact, before lift-off and after touch-down) are left out.
     """
 
     def __init__(self, params0: Any, names: Sequence[str] = DEFAULT_GREYBOX_PARAMS,
                  outputs: Sequence[str] = DEFAULT_OUTPUTS, window_s: float = 2.0, settle_s: float = 0.1,
-                 max_iter: int = 10, tol: float = 1e-4, fd_rel: float = 1e-3, sim_dt: float = 1e-3,
+                 max_iter: int = 10, tol: float = 1e-4, fd_rel: float = 1e-3, sim_dt: float | None = None,
                  rate_hz: float = 100.0, smooth_s: float = 0.1, colored_lags_s: float = 0.5,
+                 ground_margin_m: float = 0.03,
                  progress: Callable[[float], None] | None = None):
         fields = params0.to_dict()
         bad = [n for n in names if n not in fields or not isinstance(fields[n], (int, float))]
@@ -208,6 +213,7 @@ class GreyBox:
         self.rate_hz = rate_hz
         self.smooth_s = smooth_s
         self.colored_lags_s = colored_lags_s
+        self.ground_margin_m = ground_margin_m
         self.progress = progress
 
     # ------------------------------------------------------------ data
@@ -238,8 +244,11 @@ class GreyBox:
             for a, b in spans:
                 i0 = int(np.searchsorted(t, a))
                 i1 = int(np.searchsorted(t, b))
+                height = -np.asarray(df["pos_d"], float)
                 for s in range(i0, i1 - n_w + 1, n_w):
                     e = s + n_w
+                    if np.min(height[s:e]) < p0.skid_height + self.ground_margin_m:
+                        continue  # skid contact: ground reactions are not what is identified here
                     x = np.zeros(23)
                     x[:12] = xs[s]
                     x[15:19] = servo[s, :, 0]
@@ -266,13 +275,14 @@ class GreyBox:
         sensors = SensorConfig(noise=False, truth_hz=self.rate_hz, imu_hz=self.rate_hz, attitude_hz=self.rate_hz)
         out = []
         for w in wins:
+            sim_dt = self.sim_dt or w["dt"] / math.ceil(w["dt"] / 2.5e-3 - 1e-9)
             wind0 = np.zeros(3) if w["wind"] is None else w["wind"][0]
             x0 = _hidden_states(w["x"], w["cmd"][0], wind0, pvec, w["rates_dot"], params)
             ctrl = PlaybackController(w["cmd"], w["dt"])
             out.append(FlightSetup(
                 rhs=rhs, pvec=pvec, x0=x0, g=params.g, skid_height=params.skid_height, controller=ctrl,
                 controller_state=ctrl.initial_state(None), controller_params=ctrl.params_vector(),
-                duration_s=float(w["t"][-1] + w["dt"]), dt=self.sim_dt,
+                duration_s=float(w["t"][-1] + w["dt"]), dt=sim_dt,
                 wind=np.zeros((1, 3)) if w["wind"] is None else np.ascontiguousarray(w["wind"]),
                 wind_dt=w["dt"], sensors=sensors, u_min=u_min, u_max=u_max))
         return out
@@ -297,7 +307,7 @@ class GreyBox:
             for i, w in enumerate(wins):
                 r = res[j * len(wins) + i]
                 tr = r.truth
-                yh = np.column_stack([np.interp(w["t"], tr[:, 0], tr[:, k], right=np.nan) for k in idx])
+                yh = np.column_stack([np.interp(w["t"], tr[:, 0], tr[:, k]) for k in idx])
                 if r.failure is not None:
                     yh[w["t"] >= r.failure["time"]] = np.nan
                 preds.append(yh)

@@ -37,7 +37,7 @@ from heliid.errors import DataQualityWarning, IdentificationError
 from heliid.ident.time import OutputError, matrix_structure
 
 __all__ = ["tic", "j_rms", "residual_analysis", "ResidualAnalysis", "verify", "VerificationResult",
-           "flight_table", "TIC_LIMIT"]
+           "flight_table", "sensor_latencies", "TIC_LIMIT"]
 
 TIC_LIMIT = 0.3
 ANGLE_CHANNELS = {"phi", "theta", "psi", "p", "q", "r", "a_s", "b_s"}
@@ -202,12 +202,39 @@ class VerificationResult:
         return buf.getvalue()
 
 
+GPS_CHANNELS = ("pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d", "u", "v", "w", "height")
+ATTITUDE_CHANNELS = ("phi", "theta", "psi")
+
+
+def sensor_latencies(flight: Any) -> dict[str, float]:
+    """Sensor latencies (s) recorded in the flight's metadata (``meta["sensors"]``; simulator flights and
+    importers that know them), else zeros."""
+    sens = (getattr(flight, "meta", None) or {}).get("sensors") or {}
+    return {"gps": float(sens.get("gps_latency_s", 0.0) or 0.0),
+            "attitude": float(sens.get("attitude_latency_s", 0.0) or 0.0)}
+
+
 def flight_table(flight: Any, t_start: float | None = None, t_end: float | None = None,
-                 rate_hz: float | None = 50.0):
+                 rate_hz: float | None = 50.0, compensate_latency: bool = True):
     """The flight's uniform table (a Flight or a DataFrame) cut to [t_start, t_end], psi unwrapped, and
     decimated (zero-phase FIR anti-alias filter, scipy.signal.decimate) to about ``rate_hz`` if faster:
-    time-domain fits need no 200 Hz and run in proportion to the samples."""
+    time-domain fits need no 200 Hz and run in proportion to the samples.
+
+    compensate_latency : shift GPS-derived and attitude channels earlier by the latencies recorded in the
+        flight's metadata (:func:`sensor_latencies`); a 50 ms GPS delay matters wherever vertical speed
+        drives thrust (take-off, ground effect)."""
+    lat = sensor_latencies(flight) if compensate_latency else {"gps": 0.0, "attitude": 0.0}
     df = flight.uniform if hasattr(flight, "uniform") else flight
+    if lat["gps"] > 0 or lat["attitude"] > 0:
+        df = df.copy()
+        tt = np.asarray(df["time"], float)
+        for group, cols in (("gps", GPS_CHANNELS), ("attitude", ATTITUDE_CHANNELS)):
+            for c in cols:
+                if lat[group] > 0 and c in df:
+                    vals = np.asarray(df[c], float)
+                    if c == "psi":
+                        vals = np.unwrap(vals)
+                    df[c] = np.interp(tt + lat[group], tt, vals, right=np.nan)
     if "time" not in df:
         raise IdentificationError("flight table has no 'time' column")
     t = np.asarray(df["time"], float)
