@@ -23,7 +23,7 @@ from heliid._io import atomic_directory, atomic_write_json, to_json_text
 from heliid.errors import HeliidError
 from heliid.validate import figures
 from heliid.validate.campaign import run_campaign
-from heliid.validate.discrete import flown_analysis, has_flown_form
+from heliid.validate.discrete import flown_analysis, flown_robustness, has_flown_form
 from heliid.validate.flight import fly_scenario, reference_table
 from heliid.validate.guidelines import check
 from heliid.validate.linear import as_linear_controller, linear_analysis
@@ -95,8 +95,8 @@ def validate(model, controller, baselines=(), scenario: str = "paper", out_dir: 
         "duration_s": sc.duration_s, "seed": int(seed), "controllers": names, "primary": names[0],
         "baselines": names[1:], "controller_files": {n: str(s) if isinstance(s, (str, os.PathLike)) else
                                                       type(s).__name__ for n, s in ctrls.items()}},
-        "linear": {}, "linear_skipped": {}, "linear_flown": {}, "robustness": {}, "robustness_skipped": {},
-        "flights": {}, "figures": {}}
+        "linear": {}, "linear_skipped": {}, "linear_flown": {}, "robustness": {}, "robustness_flown": {},
+        "robustness_skipped": {}, "flights": {}, "figures": {}}
     # ---- linear analysis and robustness
     analyses, samples, flown = {}, {}, {}
     for n, spec in ctrls.items():
@@ -119,6 +119,10 @@ def validate(model, controller, baselines=(), scenario: str = "paper", out_dir: 
             rb = robustness(mdl, lc, n=robustness_samples, seed=seed, overrides=overrides, name=n)
             res["robustness"][n] = rb.to_dict()
             samples[n] = rb.samples
+            if n in flown:  # the same draws (same seed) through the loop as flown
+                rf = flown_robustness(mdl, spec, n=robustness_samples, seed=seed, overrides=overrides, name=n)
+                res["robustness_flown"][n] = rf.to_dict()
+                samples[rf.controller] = rf.samples
         else:
             res["robustness_skipped"][n] = ("model has no parameter covariance" if robustness_samples
                                             else "not asked (0 samples)")
@@ -191,7 +195,7 @@ def _write(out: Path, res, sc, analyses, samples, flights, camp_df, flown) -> No
         rows = [{"controller": n, **r} for n, f in res["flights"].items() for r in f["phases"]]
         pd.DataFrame(rows).to_csv(tmp / "flight_metrics.csv", index=False)
         checks = []
-        for sec in ("linear", "linear_flown", "robustness", "flights"):
+        for sec in ("linear", "linear_flown", "robustness", "robustness_flown", "flights"):
             for n, d in res[sec].items():
                 checks += [{"section": sec, "controller": n, **c} for c in d.get("checks", [])]
         pd.DataFrame(checks).to_csv(tmp / "checks.csv", index=False)

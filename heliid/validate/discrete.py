@@ -32,7 +32,7 @@ from heliid.validate import freq
 from heliid.validate.guidelines import check
 from heliid.validate.linear import ATTITUDE_STATES, RATE_STATES, LinearAnalysis, _damping, _f
 
-__all__ = ["flown_analysis", "has_flown_form"]
+__all__ = ["flown_analysis", "has_flown_form", "flown_robustness"]
 
 
 def _design(controller) -> dict[str, Any]:
@@ -194,3 +194,70 @@ def flown_analysis(model, controller, name: str | None = None, n_w: int = 1200,
               "attitude_response": att_resp, "sensitivity": sens}
     return LinearAnalysis(label, f"{d.get('kind', '')} discrete {1 / h:g} Hz", poles, loops, disk, hinf, axes,
                           checks, curves)
+
+
+def flown_robustness(model, controller, n: int = 1000, seed: int | None = 0, models=None, n_w: int = 300,
+                     chunk: int = 100, overrides: dict[str, float] | None = None, name: str | None = None):
+    """The loop as flown on n models drawn from the identification covariance (batched, like robustness)."""
+    import pandas as pd
+
+    from heliid.validate.robust import stack_models, summarize_samples
+
+    d = _design(controller)
+    if not has_flown_form(d):
+        raise ArtifactError("controller has no discrete observer-based form (discrete Ak/Bk/Ck/Dk, observer)")
+    label = f"{name or d.get('name') or d.get('kind', 'controller')} (as flown)"
+    if models is None:
+        models = model.sample(n, np.random.default_rng(seed))
+    disc = d["discrete"]
+    h = 1.0 / float(disc.get("rate_hz", d.get("rate_hz")))
+    Ak, Bk, Ck, Dk = (np.asarray(disc[k], dtype=float) for k in ("Ak", "Bk", "Ck", "Dk"))
+    measured = list(d["observer"]["measured"])
+    n_y = len(measured)
+    inputs = list(d.get("inputs", ["delta_lat", "delta_lon", "delta_ped", "delta_col"]))[:Ck.shape[0]]
+    ms, mi = list(model.states), list(model.inputs)
+    sel_u = [mi.index(u) for u in inputs]
+    nx, m = len(ms), len(sel_u)
+    Cm = np.zeros((n_y, nx))
+    for k, s in enumerate(measured):
+        Cm[k, ms.index(s)] = 1.0
+    A, B, _ = stack_models(models)
+    M = np.zeros((len(models), nx + m, nx + m))
+    M[:, :nx, :nx], M[:, :nx, nx:] = A, B[:, :, sel_u]
+    Phi = scipy.linalg.expm(M * h)  # batched zero-order hold
+    Ad, Bd = Phi[:, :nx, :nx], Phi[:, :nx, nx:]
+    Ky_D, Ky_B = Dk[:, :n_y], Bk[:, :n_y]
+    top = np.concatenate([Ad + Bd @ (Ky_D @ Cm), Bd @ Ck], -1)
+    bot = np.broadcast_to(np.concatenate([Ky_B @ Cm, Ak], -1), (len(models), Ak.shape[0], nx + Ak.shape[0]))
+    z = np.linalg.eigvals(np.concatenate([top, bot], -2))
+    rad = np.abs(z).max(-1)
+    stable = rad < 1.0
+    s_eq = np.log(z.astype(complex)) / h
+    wn = np.abs(s_eq)
+    zeta = np.where(wn > 0, -s_eq.real / np.maximum(wn, 1e-300), 1.0)
+    osc = np.where(np.abs(s_eq.imag) > 1e-9, zeta, np.inf).min(-1)
+    cols: dict[str, np.ndarray] = {"stable": stable, "max_real_pole": s_eq.real.max(-1), "max_abs_z": rad,
+                                   "min_damping": np.where(np.isfinite(osc), osc, zeta.min(-1))}
+    w = freq.frequency_grid(1e-2, 0.999 * math.pi / h, n_w)
+    zw = np.exp(1j * w * h)
+    tau = np.array([float((model.input_delay_s or {}).get(u, 0.0)) for u in inputs])
+    lk, Vk = np.linalg.eig(Ak)
+    Ky = freq.modal_response(lk, Ck @ Vk, np.linalg.solve(Vk, Ky_B.astype(complex)), zw) + Ky_D
+    per: dict[str, list] = {}
+    for c0 in range(0, len(models), chunk):
+        sl = slice(c0, min(len(models), c0 + chunk))
+        lam, V = np.linalg.eig(Ad[sl])
+        P = freq.modal_response(lam, V, np.linalg.solve(V, Bd[sl].astype(complex)), zw)
+        P = P * freq.delay_factors(w, tau)[:, None, :]
+        Py = Cm @ P
+        for where, L, names in (("act", freq.loop_at_a_time(Ky @ Py), inputs),
+                                ("sen", freq.loop_at_a_time(Py @ Ky), measured)):
+            for i, nm in enumerate(names):
+                mg = freq.siso_margins(w, L[..., i])
+                per.setdefault(f"gm_db_{where}_{nm}", []).append(mg["gm_db"])
+                per.setdefault(f"pm_deg_{where}_{nm}", []).append(mg["pm_deg"])
+    for k, v in per.items():
+        cols[k] = np.where(stable, np.concatenate(v), np.nan)
+    cols["min_gm_db"] = np.where(stable, np.min([cols[k] for k in per if k.startswith("gm_db_")], 0), -np.inf)
+    cols["min_pm_deg"] = np.where(stable, np.min([cols[k] for k in per if k.startswith("pm_deg_")], 0), -np.inf)
+    return summarize_samples(pd.DataFrame(cols), label, seed, overrides)

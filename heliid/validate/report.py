@@ -116,6 +116,7 @@ def summary_rows(res: dict[str, Any]) -> tuple[list[str], list[dict[str, Any]]]:
         add("linear", res.get("linear", {}).get(ctrl, {}).get("checks", []), ctrl)
         add("linear as flown", res.get("linear_flown", {}).get(ctrl, {}).get("checks", []), ctrl)
         add("robustness", res.get("robustness", {}).get(ctrl, {}).get("checks", []), ctrl)
+        add("robustness as flown", res.get("robustness_flown", {}).get(ctrl, {}).get("checks", []), ctrl)
         add("flight", res.get("flights", {}).get(ctrl, {}).get("checks", []), ctrl)
         add("monte carlo", res.get("campaign", {}).get("checks", {}).get(ctrl, []), ctrl)
     rows = []
@@ -229,7 +230,8 @@ def _linear_tables(lin: dict[str, Any]) -> list:
 def _robust_and_rest(res, figs, out) -> None:
     # robustness
     tabs = []
-    for n, rb in res.get("robustness", {}).items():
+    for n, rb in [*res.get("robustness", {}).items(),
+                  *[(f"{k} (as flown)", v) for k, v in res.get("robustness_flown", {}).items()]]:
         rrows = [[k, s.get("min"), s.get("p5"), s.get("median"), s.get("p95"), s.get("max")]
                  for k, s in rb.get("summary", {}).items()]
         tabs.append((f"{n}: {rb['n']} models sampled from the covariance (seed {rb.get('seed')}); share stable "

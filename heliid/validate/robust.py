@@ -28,7 +28,7 @@ from heliid.validate.linear import (
     match_signals,
 )
 
-__all__ = ["robustness", "RobustnessResult", "stack_models"]
+__all__ = ["robustness", "RobustnessResult", "stack_models", "summarize_samples"]
 
 
 @dataclass
@@ -152,7 +152,18 @@ def robustness(model, controller, n: int = 1000, seed: int | None = 0, models=No
         cols["hinf_w_peak"] = np.concatenate(hw)
     if progress is not None:
         progress(1.0)
-    df = pd.DataFrame(cols)
+    return summarize_samples(pd.DataFrame(cols), label, seed, overrides)
+
+
+def summarize_samples(df: pd.DataFrame, label: str, seed, overrides=None) -> RobustnessResult:
+    """Share stable, percentiles over the stable samples, the worst case and the checks of a sample table.
+
+    df needs ``stable``, ``max_real_pole``, ``min_gm_db``, ``min_pm_deg`` (and optionally ``min_damping``,
+    ``min_disk_alpha``, ``hinf_wind``), one row per sample.
+    """
+    n = len(df)
+    stable = df["stable"].to_numpy(dtype=bool)
+    max_real = df["max_real_pole"].to_numpy(dtype=float)
     share = float(stable.mean())
     summary = {}
     for k in ("max_real_pole", "min_damping", "min_gm_db", "min_pm_deg", "min_disk_alpha", "hinf_wind"):

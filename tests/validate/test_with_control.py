@@ -102,3 +102,17 @@ def test_flown_gain_margins_match_a_closed_loop_eigenvalue_sweep(designs):
             assert 10 ** (r["gm_up_db"] / 20) == pytest.approx(up, rel=step - 1 + 1e-3)
         if dn is not None:
             assert 10 ** (-r["gm_down_db"] / 20) == pytest.approx(dn, rel=step - 1 + 1e-3)
+
+
+def test_flown_robustness_of_the_nominal_model_reproduces_the_flown_analysis(designs):
+    from heliid.validate.discrete import flown_analysis, flown_robustness
+
+    model, paths = designs
+    fa = flown_analysis(model, paths["lqr"], n_w=600)
+    rb = flown_robustness(model, paths["lqr"], models=[model, model], n_w=600)
+    row = rb.samples.iloc[1]
+    assert rb.share_stable == 1.0
+    for r in fa.loops:
+        tag = "act" if r["break"] == "actuator" else "sen"
+        assert row[f"gm_db_{tag}_{r['channel']}"] == pytest.approx(r["gm_db"], abs=1e-6)
+        assert row[f"pm_deg_{tag}_{r['channel']}"] == pytest.approx(r["pm_deg"], abs=1e-6)
