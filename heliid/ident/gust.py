@@ -314,6 +314,14 @@ def _with_wind_model(model: Any, E: np.ndarray) -> Any:
                            input_delay_s=dict(model.input_delay_s), trim=model.trim)
 
 
+def _fit_one(meth, model, C, D, tables, outs, free, window_s, delays, w_max_rad_s, E_physical) -> GustFit:
+    if meth == "time":
+        return fit_e_time(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
+                          window_s=window_s, input_delay_s=delays)
+    return fit_e_frequency(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
+                           w_max_rad_s=w_max_rad_s, E_hold=E_physical)
+
+
 def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None,
                   methods: Sequence[str] = ("frequency", "time"), free: Sequence[tuple[int, int]] | None = None,
                   E_physical: np.ndarray | None = None, outputs: Sequence[str] | None = None,
@@ -354,15 +362,18 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
     delays = [float(model.input_delay_s.get(i, 0.0)) for i in model.inputs]
     tables = [t.assign(**{i: t[i] - u0 for i, u0 in zip(model.inputs, u_trim)}) for t in tables]
     fits: dict[str, GustFit] = {}
+    failed: dict[str, str] = {}
     for meth in methods:
-        if meth == "time":
-            fits[meth] = fit_e_time(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
-                                    window_s=window_s, input_delay_s=delays)
-        elif meth == "frequency":
-            fits[meth] = fit_e_frequency(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
-                                         w_max_rad_s=w_max_rad_s, E_hold=E_physical)
-        else:
+        if meth not in ("time", "frequency"):
             raise IdentificationError(f"unknown gust method {meth!r} (frequency, time)")
+        try:
+            fits[meth] = _fit_one(meth, model, C, D, tables, outs, free, window_s, delays, w_max_rad_s,
+                                  E_physical)
+        except IdentificationError as exc:
+            failed[meth] = str(exc)
+            notes.append(f"{meth} method not available on these flights: {exc}")
+    if not fits:
+        raise IdentificationError("; ".join(f"{k} method: {v}" for k, v in failed.items()))
     hold: dict[str, VerificationResult] = {}
     if holdout is not None:
         hdf = flight_table(holdout, rate_hz=rate_hz)

@@ -1,0 +1,230 @@
+"""`heliid identify --method time|gust|verify`: the time-domain stage behind the identify command.
+
+``heliid.cli.identify`` dispatches here with its options as keyword arguments (all are accepted; the
+ones each method uses are):
+
+- ``flights`` (tuple of flight folders), ``model_path`` (``--model MODEL.json``), ``out`` (MODEL.json to
+  write), ``structure`` (paper9 | hover), ``free`` (comma-separated names), ``params_file`` (TOML),
+  ``segments`` (comma-separated ``T0-T1`` time ranges in s, applied to every flight), ``plots`` (folder
+  for PNG figures).
+
+``run_time``   output error (heliid.ident.time.OutputError) of the structure on the flights, started from
+               ``--model`` (e.g. the frequency-domain result) or from the physical model; writes ``out``.
+``run_gust``   E' with A, B held from ``--model``; both methods; with two or more flights the last one is
+               held out for the prediction check; writes ``out`` (E, E_source="gust-identified"). Without
+               a wind measurement: one line saying so, the physical df/dV_wind printed, exit 2.
+``run_verify`` verification of ``--model`` on each flight: TIC, J_rms, residual whiteness, PNG plot
+               (``--plots`` folder, default beside the model); a model with TIC > 0.3 is flagged.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from heliid.cli._common import console, err_console, print_table
+from heliid.errors import HeliidError
+
+__all__ = ["run_time", "run_gust", "run_verify"]
+
+
+def _params(params_file):
+    from heliid.model import HelicopterParams
+
+    return HelicopterParams.from_file(params_file) if params_file else HelicopterParams.paper()
+
+
+def _ranges(segments: str | None) -> list[tuple[float, float]] | None:
+    if not segments:
+        return None
+    out = []
+    for item in segments.split(","):
+        item = item.strip()
+        try:
+            a, b = (float(v) for v in item.split("-", 1))
+        except ValueError:
+            raise HeliidError(f"--segments: {item!r} is not a time range T0-T1 in seconds (e.g. 10-40)") from None
+        if not b > a:
+            raise HeliidError(f"--segments: range {item!r} ends before it starts")
+        out.append((a, b))
+    return out
+
+
+def _flights(paths) -> list[Any]:
+    from heliid.logs.flight import read_flight
+
+    if not paths:
+        raise HeliidError("no flight folder given")
+    return [read_flight(p) for p in paths]
+
+
+def _need_model(model_path, method: str):
+    from heliid.ident.model_file import load_model
+
+    if not model_path:
+        raise HeliidError(f"--method {method} needs --model MODEL.json (the model whose A and B are used)")
+    return load_model(model_path)
+
+
+def _cut(table, ranges):
+    """Rows inside any of the ranges, and the [start, end) sample ranges for windows."""
+    t = np.asarray(table["time"], float)
+    if not ranges:
+        return table, None
+    segs = []
+    for a, b in ranges:
+        i0, i1 = int(np.searchsorted(t, a)), int(np.searchsorted(t, b))
+        if i1 - i0 >= 10:
+            segs.append((i0, i1))
+    if not segs:
+        raise HeliidError("--segments: no range overlaps the flight's time span "
+                          f"({t[0]:.1f} to {t[-1]:.1f} s)")
+    return table, segs
+
+
+# ------------------------------------------------------------------------------------------ time
+def run_time(**opts: Any) -> None:
+    """Output-error identification of a linear structure; writes MODEL.json."""
+    from heliid.ident.model_file import IdentifiedModel, load_model
+    from heliid.ident.structures import get_structure
+    from heliid.ident.time import OutputError
+    from heliid.ident.verify import flight_table
+    from heliid.model import trim
+    from heliid.model.linearize import linearize
+
+    params = _params(opts.get("params_file"))
+    flights = _flights(opts.get("flights"))
+    name = opts.get("structure") or "paper9"
+    start = load_model(opts["model_path"]) if opts.get("model_path") else None
+    tp = trim(params, height=float(np.median(flight_table(flights[0])["height"]))
+              if "height" in flight_table(flights[0]) else None)
+    lin = linearize(params, tp).reduce(name)
+    free = [f.strip() for f in opts["free"].split(",")] if opts.get("free") else None
+    st = get_structure(name, params=params, linear=lin, free=free)
+    if start is not None:
+        st = st.with_values({p["name"]: float(p["value"]) for p in start.parameters if p["name"] in st.names})
+    u_trim = np.array([float(tp.to_dict()["u"][i]) for i in st.inputs])
+    ranges = _ranges(opts.get("segments"))
+    tabs = [flight_table(f) for f in flights]
+    missing = [c for c in list(st.inputs) + list(st.outputs) if c not in tabs[0]]
+    if missing:
+        raise HeliidError(f"{opts['flights'][0]}: flight lacks channel(s) {', '.join(missing)}")
+    us, ys, segs, k = [], [], [], 0
+    dt = float(np.median(np.diff(tabs[0]["time"])))
+    for tab in tabs:
+        tab, sg = _cut(tab, ranges)
+        u = np.asarray(tab[list(st.inputs)], float) - u_trim
+        y = np.asarray(tab[list(st.outputs)], float)
+        sg = sg or [(0, len(tab))]
+        segs += [(a + k, b + k) for a, b in sg]
+        us.append(u)
+        ys.append(y)
+        k += len(tab)
+    t = np.arange(k) * dt
+    res = OutputError(st, window_s=5.0).fit(t, np.vstack(us), np.vstack(ys), segments=segs)
+    A, B, C, D = res.matrices
+    vals = st.values_with(res.theta)
+    rows = {n: i for i, n in enumerate(res.names)}
+    parameters = [{"name": q.name, "value": float(vals[i]), "unit": q.unit, "free": q.name in rows,
+                   "cr_percent": float(res.cr_percent[rows[q.name]]) if q.name in rows else None}
+                  for i, q in enumerate(st.params)]
+    model = IdentifiedModel(A=A, B=B, C=C, D=D, states=list(st.states), inputs=list(st.inputs),
+                            outputs=list(st.outputs), structure=name, source="identified",
+                            input_delay_s=dict(zip(st.inputs, map(float, st.delays(vals)))),
+                            parameters=parameters, parameter_map=st.parameter_map(),
+                            covariance={"names": res.names, "matrix": res.cov.tolist()}, trim=tp.to_dict(),
+                            extra={"fit": {"method": "time-domain output error", "window_s": 5.0,
+                                           "iterations": res.iterations, "converged": res.converged,
+                                           "noise_rms": np.sqrt(res.R).tolist()},
+                                   "provenance": {"flights": [str(p) for p in opts["flights"]]}})
+    model.save(opts.get("out") or "MODEL.json")
+    print_table(f"{name}: output-error estimates", ["parameter", "value", "CR %"],
+                [[n, f"{v:.6g}", f"{c:.1f}"] for n, v, c in zip(res.names, res.theta, res.cr_percent)])
+    console.print(f"{'converged' if res.converged else 'NOT converged'} in {res.iterations} iterations; "
+                  f"wrote {opts.get('out') or 'MODEL.json'}")
+
+
+# ------------------------------------------------------------------------------------------ gust
+def run_gust(**opts: Any) -> None:
+    """E' from gust-injection flights with A, B held at --model's; writes MODEL.json with E."""
+    from heliid.ident.gust import NoWindMeasurementError, identify_gust, physical_e, require_wind
+    from heliid.ident.verify import flight_table
+
+    model = _need_model(opts.get("model_path"), "gust")
+    flights = _flights(opts.get("flights"))
+    params = _params(opts.get("params_file"))
+    try:
+        for path, f in zip(opts["flights"], flights):
+            require_wind(flight_table(f), str(path))
+    except NoWindMeasurementError as exc:
+        err_console.print(f"error: {exc}", soft_wrap=True)
+        phys = physical_e(params, model.structure if model.structure in ("paper9", "hover") else "paper9")
+        print_table("physical model's E' = df/dV_wind (body axes), offered instead", ["state", *phys.disturbances],
+                    [[s, *[f"{v:.4g}" for v in row]] for s, row in zip(phys.states, phys.E)])
+        sys.exit(2)
+    holdout = flights[-1] if len(flights) > 1 else None
+    fit_flights = flights[:-1] if holdout is not None else flights
+    E_phys = None
+    if model.structure in ("paper9", "hover"):
+        E_phys = physical_e(params, model.structure).E
+    free = None
+    if opts.get("free"):
+        free = []
+        for item in opts["free"].split(","):
+            try:
+                st, wn = item.strip().split(":")
+                free.append((model.states.index(st), ["u_wind", "v_wind", "w_wind"].index(wn)))
+            except ValueError:
+                raise HeliidError(f"--free: {item!r} is not STATE:WIND with WIND u_wind, v_wind or w_wind "
+                                  f"and STATE one of {', '.join(model.states)}") from None
+    res = identify_gust(model, fit_flights, holdout=holdout, free=free, E_physical=E_phys)
+    for meth, fit in res.fits.items():
+        rows = [[r["state"], r["wind"], f"{r['value']:.4g}", f"{r['cr']:.2g}"] for r in fit.table()]
+        print_table(f"E' ({meth} method)", ["state", "wind", "value", "1-sigma"], rows)
+    if res.holdout:
+        outs = res.holdout["none"].outputs
+        print_table("held-out gust flight: TIC per output", ["E'", *outs],
+                    [[k, *[f"{v.tic[o]:.3f}" for o in outs]] for k, v in res.holdout.items()])
+    for n in res.notes:
+        console.print(n)
+    out = opts.get("out") or "MODEL.json"
+    res.apply(model).save(out)
+    console.print(f"E' from the {res.chosen} method written to {out} (E_source = gust-identified)")
+
+
+# ------------------------------------------------------------------------------------------ verify
+def run_verify(**opts: Any) -> None:
+    """Verify --model on each flight (TIC, J_rms, residuals, PNG); TIC > 0.3 is flagged."""
+    from heliid._io import atomic_write_bytes
+    from heliid.ident.verify import verify
+
+    model_path = opts.get("model_path")
+    model = _need_model(model_path, "verify")
+    flights = _flights(opts.get("flights"))
+    ranges = _ranges(opts.get("segments"))
+    plots = Path(opts["plots"]) if opts.get("plots") else Path(model_path).resolve().parent
+    any_flag = False
+    for path, f in zip(opts["flights"], flights):
+        spans = ranges or [(None, None)]
+        for a, b in spans:
+            res = verify(model, f, t_start=a, t_end=b)
+            label = Path(path).name + ("" if a is None else f" [{a:g}-{b:g} s]")
+            print_table(f"verification on {label} (window {res.window_s or 'whole'} s)",
+                        ["output", "TIC", "rms error", "white residual", "flag"],
+                        [[o, f"{res.tic[o]:.3f}", f"{res.rms_error[o]:.4g}",
+                          "yes" if res.residuals.white[i] else "no",
+                          "FLAGGED" if o in res.flagged else ""] for i, o in enumerate(res.outputs)])
+            verdict = "model FLAGGED: TIC > 0.3" if res.flagged else "passes TIC <= 0.3"
+            console.print(f"J_rms = {res.j_rms:.2f} (deg, deg/s, ft/s; guideline <= 1-2); mean TIC "
+                          f"{res.tic_mean:.3f}; {verdict}")
+            for n in res.notes:
+                console.print(n)
+            any_flag |= bool(res.flagged)
+            png = plots / f"verify_{Path(path).name}{'' if a is None else f'_{a:g}-{b:g}'}.png"
+            atomic_write_bytes(png, res.plot_png(label))
+            console.print(f"plot: {png}")
+    if any_flag:
+        console.print("[bold red]at least one output fails the TIC guideline[/bold red]")

@@ -1,0 +1,86 @@
+"""heliid identify --method verify|gust|time through the command line (happy path and bad input)."""
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from heliid.cli.main import cli
+from heliid.logs.flight import write_flight
+from heliid.model import HelicopterParams, trim
+from heliid.model.linearize import linearize
+from heliid.sim import manoeuvres, simulate, wind
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    p = HelicopterParams.paper()
+    lin = linearize(p, trim(p, height=5.0)).reduce("paper9")
+    model = lin.to_model()
+    model.save(d / "MODEL.json")
+    dbl = simulate(p, manoeuvres.doublet("lat", duration_s=12.0), seed=2).to_flight()
+    write_flight(dbl, d / "doublet")
+    g = simulate(p, manoeuvres.hover(60.0), wind=wind.gust_test("steps", duration_s=60.0, seed=1), seed=1)
+    write_flight(g.to_flight(), d / "gust")
+    g2 = simulate(p, manoeuvres.hover(40.0), wind=wind.gust_test("steps", duration_s=40.0, seed=2), seed=2)
+    write_flight(g2.to_flight(), d / "gust2")
+    nowind = simulate(p, manoeuvres.hover(10.0), seed=3).to_flight()
+    write_flight(nowind, d / "nowind")
+    return d
+
+
+def test_verify_happy_path_writes_png(setup):
+    d = setup
+    r = CliRunner().invoke(cli, ["identify", str(d / "doublet"), "--method", "verify", "--model", str(d / "MODEL.json"),
+                                 "--plots", str(d / "figs")])
+    assert r.exit_code == 0, r.output
+    assert "TIC" in r.output and "J_rms" in r.output
+    assert (d / "figs" / "verify_doublet.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_verify_without_model_is_one_line_exit_2(setup):
+    r = CliRunner().invoke(cli, ["identify", str(setup / "doublet"), "--method", "verify"])
+    assert r.exit_code == 2
+    assert "needs --model" in r.output and len(r.output.strip().splitlines()) == 1
+
+
+def test_verify_bad_segments(setup):
+    d = setup
+    r = CliRunner().invoke(cli, ["identify", str(d / "doublet"), "--method", "verify", "--model", str(d / "MODEL.json"),
+                                 "--segments", "abc"])
+    assert r.exit_code == 2 and "not a time range" in r.output
+
+
+def test_gust_writes_e_and_holdout(setup):
+    d = setup
+    out = d / "MODEL_gust.json"
+    r = CliRunner().invoke(cli, ["identify", str(d / "gust"), str(d / "gust2"), "--method", "gust", "--model",
+                                 str(d / "MODEL.json"), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    from heliid.ident.model_file import load_model
+
+    m = load_model(out)
+    assert m.E_source == "gust-identified" and np.all(np.isfinite(m.E))
+    assert set(m.extra["gust"]) >= {"chosen", "time", "frequency"}
+    assert "held-out" in r.output
+
+
+def test_gust_without_wind_says_so_and_offers_physical(setup):
+    d = setup
+    r = CliRunner().invoke(cli, ["identify", str(d / "nowind"), "--method", "gust", "--model", str(d / "MODEL.json"),
+                                 "--out", str(d / "never.json")])
+    assert r.exit_code == 2
+    assert "no wind measurement logged" in r.output and "physical" in r.output
+    assert not (d / "never.json").exists()
+
+
+def test_time_output_error_writes_model(setup):
+    d = setup
+    out = d / "MODEL_time.json"
+    r = CliRunner().invoke(cli, ["identify", str(d / "doublet"), "--method", "time", "--out", str(out),
+                                 "--free", "L_b,B_lat"])
+    assert r.exit_code == 0, r.output
+    from heliid.ident.model_file import load_model
+
+    m = load_model(out)
+    assert m.source == "identified" and m.covariance["names"] == ["L_b", "B_lat"]
