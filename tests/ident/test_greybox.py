@@ -25,7 +25,7 @@ def test_playback_reproduces_open_loop_constant_commands():
     np.testing.assert_array_equal(a.tables["truth"].to_numpy(), b.tables["truth"].to_numpy())
 
 
-def test_greybox_recovers_rotor_parameters_within_2cr(flight):
+def test_greybox_recovers_rotor_parameters_within_3cr(flight):
     p, f = flight
     names = ["k_beta", "k_lat", "k_lon"]
     p0 = p.replace(k_beta=p.k_beta * 1.2, k_lat=p.k_lat * 1.1, k_lon=p.k_lon * 0.9)
@@ -34,7 +34,8 @@ def test_greybox_recovers_rotor_parameters_within_2cr(flight):
     truth = np.array([getattr(p, n) for n in names])
     assert res.converged
     assert np.all(np.abs(res.values - truth) < 0.05 * truth), res.values
-    assert np.all(np.abs(res.values - truth) < 2 * res.cr), (res.values - truth) / res.cr
+    # 3 sigma per parameter: with three parameters a 2-sigma check fails by chance ~14 % of the time
+    assert np.all(np.abs(res.values - truth) < 3 * res.cr), (res.values - truth) / res.cr
     assert res.correlation.shape == (3, 3) and np.allclose(np.diag(res.correlation), 1.0)
 
 
