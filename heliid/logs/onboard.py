@@ -488,10 +488,9 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
         _lost(log, path, f"byte {hs + nblk * bs}", f"file ends {tail} bytes into a {bs}-byte block (truncated): {what}")
     hdr = np.empty(nblk, dtype=BLOCK_HEADER)
     step = max(1, (1 << 20) // bs)  # blocks per pass chunk: about 1 MiB, stays in cache
-    for c0 in range(0, nblk, step):  # gather the block headers, letting the pages go again
-        c1 = min(nblk, c0 + step)
-        hdr[c0:c1] = np.ndarray((c1 - c0,), dtype=BLOCK_HEADER, buffer=mm, offset=hs + c0 * bs, strides=(bs,))
-        _drop_pages(mm, hs + c0 * bs, (c1 - c0) * bs)
+    # gather the block headers (this maps the file in; the decode pass below lets the pages go as it goes)
+    if nblk:
+        hdr[:] = np.ndarray((nblk,), dtype=BLOCK_HEADER, buffer=mm, offset=hs, strides=(bs,))
     offsets = hs + np.arange(nblk, dtype=np.int64) * bs
     n_groups = len(groups)
     caps = np.array([(bs - _BLOCK_HEADER_SIZE) // g["record_size"] for g in groups] + [0], dtype=np.int64)
@@ -544,16 +543,21 @@ def _decode(mm: mmap.mmap, size: int, path: str, verify_crc: bool) -> OnboardLog
                 sel = here[groups_here == gid]
                 n_sel = counts_all[sel]
                 cap, recs, cols = int(caps[gid]), recs_by_group[gid], cols_by_group[gid]
-                block = recs[sel[0] : sel[-1] + 1] if sel[-1] - sel[0] + 1 == len(sel) else recs[sel]
+                run = sel[-1] - sel[0] + 1 == len(sel)
+                block = recs[sel[0] : sel[-1] + 1] if run else recs
                 a = fill[gid]
                 b = a + int(n_sel.sum())
                 if np.all(n_sel == cap):
                     for name in recs.dtype.names:
-                        cols[name][a:b].reshape(len(sel), cap)[...] = block[name]
+                        out = cols[name][a:b].reshape(len(sel), cap)
+                        if run:
+                            out[...] = block[name]
+                        else:  # scattered blocks: gather the field's rows (a small, cache-resident temporary)
+                            out[...] = block[name][sel]
                 else:
                     mask = np.arange(cap)[None, :] < n_sel[:, None]
                     for name in recs.dtype.names:
-                        cols[name][a:b] = block[name][mask]
+                        cols[name][a:b] = (block[name] if run else block[name][sel])[mask]
                 fill[gid] = b
                 row_block[gid].append(sel)
                 del block
