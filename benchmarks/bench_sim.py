@@ -116,7 +116,7 @@ def main() -> None:
     print(f"    heliid RK4 1 kHz loop: {ours * 1e3:.1f} ms, {4 * int(ivp_s * 1000)} rhs calls, error {err:.1e}")
     for label, el, nfev, e in rows:
         print(f"    scipy {label}: {el * 1e3:.1f} ms, {nfev} rhs calls, error {e:.1e} "
-              f"-> heliid {el / ours:,.1f}x faster")
+              f"-> time ratio scipy / heliid = {el / ours:,.2f}")
     # closed loop the scipy way: one solve_ivp per 5 ms controller tick (ZOH), the same LQR step from Python
     from heliid.sim import BaselineStabilizer
     from heliid.sim.stabilizer import lqr_step

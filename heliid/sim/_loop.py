@@ -35,7 +35,8 @@ TRUTH_COLS = 1 + N_STATE + N_TRUTH_EXTRA
 # integer configuration (icfg) indices
 I_NSTEPS, I_CTRL, I_IMU, I_ATT, I_GPS, I_ANEM, I_TRUTH = 0, 1, 2, 3, 4, 5, 6
 I_LAT_IMU, I_LAT_ATT, I_LAT_GPS, I_LAT_ANEM, I_NCTRL_LOG, I_RING = 7, 8, 9, 10, 11, 12
-N_ICFG = 13
+I_CLOG = 13  # integration steps between controller-table rows (a multiple of I_CTRL)
+N_ICFG = 14
 # float configuration (fcfg) indices
 F_DT, F_G, F_SKID, F_EXC_DT, F_REF_DT, F_WIND_DT = 0, 1, 2, 3, 4, 5
 F_UMIN, F_UMAX = 6, 10
@@ -300,7 +301,7 @@ def _flight_kernel_py(x0, pvec, rhs, step_fn, cstate, cparams, icfg, fcfg, exc, 
                 for j in range(4):
                     log_act[i, 1 + j] = u[j]
                 counts[C_ACT] = i + 1
-            if counts[C_CTRL] < log_ctrl.shape[0]:
+            if k % icfg[I_CLOG] == 0 and counts[C_CTRL] < log_ctrl.shape[0]:
                 i = counts[C_CTRL]
                 log_ctrl[i, 0] = t
                 for j in range(n_clog):

@@ -112,6 +112,11 @@ class _Prepared:
             "anem": sc.steps(sc.anemometer_hz, dt, "anemometer_hz"),
             "truth": sc.steps(sc.truth_hz, dt, "truth_hz"),
         }
+        every["clog"] = sc.steps(min(sc.controller_log_hz, s.controller.rate_hz), dt, "controller_log_hz")
+        if every["clog"] % every["ctrl"]:
+            raise ParameterError(
+                f"controller_log_hz = {sc.controller_log_hz} Hz must divide the controller rate "
+                f"{s.controller.rate_hz} Hz", where="SensorConfig")
         lat = {
             "imu": sc.latency_steps(sc.imu_latency_s, dt, "imu_latency_s"),
             "att": sc.latency_steps(sc.attitude_latency_s, dt, "attitude_latency_s"),
@@ -134,6 +139,7 @@ class _Prepared:
         self.icfg[[L.I_LAT_IMU, L.I_LAT_ATT, L.I_LAT_GPS, L.I_LAT_ANEM]] = [
             lat["imu"], lat["att"], lat["gps"], lat["anem"]]
         self.icfg[L.I_NCTRL_LOG] = n_clog
+        self.icfg[L.I_CLOG] = every["clog"]
         self.icfg[L.I_RING] = max(lat.values()) + 1
         lim = s.limits
         self.fcfg = np.zeros(L.N_FCFG)
@@ -160,15 +166,29 @@ class _Prepared:
         self.wind = _c(s.wind, 2)
         if self.exc.shape[1] != 4 or self.ref.shape[1] != 10 or self.wind.shape[1] != 3:
             raise ParameterError("excitation needs 4 columns, reference 10 and wind 3", where="FlightSetup")
-        rng = np.random.default_rng(np.random.SeedSequence(int(s.seed)).spawn(2)[0])
-        self.noise = draw_noise(sc, rng, rows["imu"], rows["att"], rows["gps"], max(rows["anem"], 1))
+        self._seed = int(s.seed)
+        self._sensors = sc
+        self._noise = None
         self.rows = rows
         self.n_clog = n_clog
         self.shapes = {
             "imu": (rows["imu"], 7), "att": (rows["att"], 4), "gps": (rows["gps"], 7),
             "act": (rows["ctrl"], 5), "anem": (rows["anem"], 4), "truth": (rows["truth"], L.TRUTH_COLS),
-            "ctrl": (rows["ctrl"], 1 + n_clog + 10),
+            "ctrl": (rows["clog"], 1 + n_clog + 10),
         }
+
+
+    @property
+    def noise(self):
+        """The flight's sensor noise, drawn on first use (fixed order, seeded): imu, att, gps, anem."""
+        if self._noise is None:
+            rng = np.random.default_rng(np.random.SeedSequence(self._seed).spawn(2)[0])
+            r = self.rows
+            self._noise = draw_noise(self._sensors, rng, r["imu"], r["att"], r["gps"], max(r["anem"], 1))
+        return self._noise
+
+    def release(self) -> None:
+        self._noise = None
 
 
 def _failure(status) -> dict | None:
@@ -272,8 +292,12 @@ def _run_group(setups: list[FlightSetup], preps: list[_Prepared], progress=None)
 
 def run_setups(setups: list[FlightSetup], progress: Callable[[float], None] | None = None,
                chunk: int = 64) -> list[RawFlight]:
-    """Run flights; flights sharing rhs and controller step_fn run in parallel chunks. Order is kept."""
-    preps = [_Prepared(s) for s in setups]
+    """Run flights; flights sharing rhs and controller step_fn run in parallel chunks. Order is kept.
+
+    Each chunk's arrays (noise, padded logs) are built just before it runs and freed after, so memory
+    holds only the finished flights' logged channels plus one chunk's working set.
+    """
+    preps_all = [_Prepared(s) for s in setups]  # validates every flight before the first one runs
     results: list[RawFlight | None] = [None] * len(setups)
     groups: dict[tuple[int, int], list[int]] = {}
     for i, s in enumerate(setups):
@@ -286,8 +310,11 @@ def run_setups(setups: list[FlightSetup], progress: Callable[[float], None] | No
             sub = None
             if progress is not None and len(part) == 1:
                 sub = (lambda d: (lambda f: progress((d + f) / n)))(done)
-            for i, r in zip(part, _run_group([setups[i] for i in part], [preps[i] for i in part], sub)):
+            preps = [preps_all[i] for i in part]
+            for i, r in zip(part, _run_group([setups[i] for i in part], preps, sub)):
                 results[i] = r
+            for p in preps:
+                p.release()
             done += len(part)
             if progress is not None:
                 progress(done / n)

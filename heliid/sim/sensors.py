@@ -38,6 +38,7 @@ class SensorConfig:
     anemometer_latency_s: float = 0.0
     anemometer_noise_m_s: float = 0.1
     truth_hz: float = 100.0
+    controller_log_hz: float = 50.0  # controller-table rows (state + reference), capped at the controller rate
     noise: bool = True
 
     def to_dict(self) -> dict:

@@ -101,7 +101,7 @@ def _prepare(params=None, manoeuvre: Manoeuvre | str = "hover", wind: WindField 
         "tables_rate_hz": {"imu": sensors.imu_hz, "attitude": sensors.attitude_hz, "gps": sensors.gps_hz,
                            "velocity": sensors.gps_hz, "actuators": controller.rate_hz,
                            "wind": sensors.anemometer_hz, "truth": sensors.truth_hz,
-                           "controller": controller.rate_hz},
+                           "controller": min(sensors.controller_log_hz, controller.rate_hz)},
         "params": params.to_dict(), "seed": int(seed), "dt": dt, "duration_s": duration,
         "manoeuvre": man.to_dict(), "wind": wind.to_dict() if wind is not None else None,
         "controller": describe() if describe else {"name": controller.name, "rate_hz": controller.rate_hz},

@@ -41,7 +41,9 @@ O_ZMAX = O_H + 1              # integrator clamps (4)
 O_SKID = O_ZMAX + N_Z         # skid height (m): reference at or below it = on the ground
 O_GCOL = O_SKID + 1           # collective reduction on the ground (rad) and its time constant (s)
 N_PARAMS = O_GCOL + 2
-S_GCOL = N_Z + N_U            # controller-state index of the current ground collective reduction
+# controller state: [integrators (4), ground collective reduction (1), observer of x_u (11)]
+S_GCOL = N_Z
+S_XU = N_Z + 1
 
 #: Bryson's-rule sizes: the deviation that costs as much as one unit (state order of STATE_NAMES)
 DEFAULT_STATE_SIZE = {"pos_n": 0.3, "pos_e": 0.3, "pos_d": 0.2, "u": 0.5, "v": 0.5, "w": 0.5,
@@ -74,7 +76,7 @@ def lqr_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - compiled
     for j in range(3):
         dx[9 + j] = meas[9 + j] - prm[O_XT + 9 + j]
     for j in range(N_U):
-        dx[N_M + j] = state[N_Z + j]
+        dx[N_M + j] = state[S_XU + j]
     for j in range(N_Z):
         dx[N_X + j] = state[j]
     # on the ground (reference at or below the skid height): collective eased down by O_GCOL, so the
@@ -108,14 +110,14 @@ def lqr_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - compiled
     for i in range(N_U):
         acc = 0.0
         for j in range(N_U):
-            acc += prm[O_AD + i * N_U + j] * state[N_Z + j]
+            acc += prm[O_AD + i * N_U + j] * state[S_XU + j]
         for j in range(N_M):
             acc += prm[O_BD + i * nb + j] * dx[j]
         for j in range(4):
             acc += prm[O_BD + i * nb + N_M + j] * du[j]
         xu_new[i] = acc
     for i in range(N_U):
-        state[N_Z + i] = xu_new[i]
+        state[S_XU + i] = xu_new[i]
 
 
 class BaselineStabilizer(Controller):
@@ -204,8 +206,9 @@ class BaselineStabilizer(Controller):
         self._params = prm
         self.K = K
         self.closed_loop_poles = cl
-        self.log_channels = ["int_pos_x", "int_pos_y", "int_pos_d", "int_psi",
-                             *[f"{STATE_NAMES[i]}_est" for i in iu], "ground_collective_drop"]
+        # logged: the integrators and the ground collective reduction (the observer copies are not)
+        self.log_channels = ["int_pos_x", "int_pos_y", "int_pos_d", "int_psi", "ground_collective_drop"]
+        self.state_names = [*self.log_channels, *[f"{STATE_NAMES[i]}_est" for i in iu]]
 
     def initial_state(self, trim) -> np.ndarray:
         x = np.zeros(N_Z + N_U + 1)

@@ -41,6 +41,8 @@ def test_rates_row_counts_and_latency():
     r = run_setups([_setup(x0=x0, duration=1.0, sensors=cfg)])[0]
     assert r.imu.shape[0] == 200 and r.gps.shape[0] == 10 and r.attitude.shape[0] == 100
     assert r.truth.shape[0] == 50 and r.actuators.shape[0] == 200
+    assert r.controller.shape[0] == 50  # controller table at controller_log_hz (50 Hz), actuators at 200 Hz
+    np.testing.assert_allclose(r.controller[:, 0], np.arange(50) / 50)
     np.testing.assert_allclose(np.diff(r.gps[:, 0]), 0.1)
     # GPS position logged at t is the truth at t - 50 ms (free fall: pos_d = -100 + g t^2 / 2)
     t = r.gps[1:, 0]

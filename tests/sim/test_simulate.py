@@ -93,10 +93,11 @@ def test_logged_actuators_are_stabilizer_output_plus_excitation():
     G = gps[["pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d"]].to_numpy()
     A = att[["phi", "theta", "psi"]].to_numpy()
     I = imu[["p", "q", "r", "ax", "ay", "az"]].to_numpy()
-    REF = c[[f"ref_{n}" for n in ("pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d", "acc_n", "acc_e", "acc_d",
-                                  "psi")]].to_numpy()
     U = act[["delta_lat", "delta_lon", "delta_ped", "delta_col"]].to_numpy()
     times = act["time"].to_numpy()
+    # the controller table is logged at 50 Hz: the (here constant) reference at the 200 Hz ticks
+    REF = np.column_stack([np.interp(times, c["time"], c[f"ref_{n}"]) for n in (
+        "pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d", "acc_n", "acc_e", "acc_d", "psi")])
     exc = m.excitation_at(times)
     u = np.zeros(4)
     meas = np.zeros(16)
