@@ -117,6 +117,8 @@ def read_flight(path: str | os.PathLike, tables: list[str] | None = None) -> Fli
         sidecar = json.loads(side.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ArtifactError(f"damaged sidecar ({exc})", side) from None
+    if not isinstance(sidecar, dict) or not isinstance(sidecar.get("tables", {}), dict):
+        raise ArtifactError("sidecar is not a flight description", side)
     if sidecar.get("format") != FLIGHT_FORMAT:
         raise ArtifactError(f"format is {sidecar.get('format')!r}, expected {FLIGHT_FORMAT!r}", side)
     if int(sidecar.get("version", 0)) > FLIGHT_VERSION:
@@ -128,5 +130,8 @@ def read_flight(path: str | os.PathLike, tables: list[str] | None = None) -> Fli
         f = path / info["file"]
         if not f.is_file():
             raise ArtifactError(f"table {name!r} listed in {SIDECAR} but its file is missing", f)
-        out[name] = pd.read_parquet(f)
+        try:
+            out[name] = pd.read_parquet(f)
+        except (OSError, ValueError) as exc:  # pyarrow's errors for a damaged or truncated Parquet file
+            raise ArtifactError(f"table {name!r} cannot be read ({' '.join(str(exc).split())[:120]})", f) from None
     return Flight(out, sidecar.get("meta", {}), sidecar.get("segments", []), sidecar.get("quality", []))

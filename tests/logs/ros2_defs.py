@@ -45,3 +45,33 @@ FLOAT64 = "float64 data"
 def header(t: float) -> dict:
     sec = int(t)
     return {"stamp": {"sec": sec, "nanosec": int(round((t - sec) * 1e9))}, "frame_id": "base_link"}
+
+
+POSE_STAMPED = (
+    "std_msgs/Header header\ngeometry_msgs/Pose pose"
+    + SEP
+    + "std_msgs/Header\n"
+    + HEADER
+    + SEP
+    + "geometry_msgs/Pose\ngeometry_msgs/Point position\ngeometry_msgs/Quaternion orientation"
+    + SEP
+    + POINT
+    + SEP
+    + QUAT
+)
+TWIST_STAMPED = (
+    "std_msgs/Header header\ngeometry_msgs/Twist twist"
+    + SEP
+    + "std_msgs/Header\n"
+    + HEADER
+    + SEP
+    + "geometry_msgs/Twist\ngeometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular"
+    + SEP
+    + VEC
+)
+VECTOR3_STAMPED = (
+    "std_msgs/Header header\ngeometry_msgs/Vector3 vector" + SEP + "std_msgs/Header\n" + HEADER + SEP + VEC
+)
+QUATERNION_STAMPED = (
+    "std_msgs/Header header\ngeometry_msgs/Quaternion quaternion" + SEP + "std_msgs/Header\n" + HEADER + SEP + QUAT
+)

@@ -131,3 +131,16 @@ def test_cli_missing_file_and_bad_flight(tmp_path):
     assert res.exit_code == 2 and "no such file" in res.output
     res = CliRunner().invoke(cli, ["export-mcap", str(tmp_path), "--out", str(tmp_path / "x.mcap")])
     assert res.exit_code == 2 and "flight.json" in res.output
+
+
+def test_damaged_flight_folder_is_a_clean_error(tmp_path):
+    from heliid.errors import ArtifactError
+
+    write_onboard(make_tables(), tmp_path / "a.hlog")
+    import_log(tmp_path / "a.hlog", tmp_path / "f")
+    (tmp_path / "f" / "imu.parquet").write_bytes((tmp_path / "f" / "imu.parquet").read_bytes()[:100])
+    with pytest.raises(ArtifactError, match="table 'imu' cannot be read"):
+        read_flight(tmp_path / "f")
+    (tmp_path / "f" / "flight.json").write_text("[1, 2]")
+    with pytest.raises(ArtifactError, match="not a flight description"):
+        read_flight(tmp_path / "f")

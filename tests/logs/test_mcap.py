@@ -206,3 +206,36 @@ def test_bad_schema_channel_is_skipped_with_a_warning(tmp_path):
     msgs = [str(r.message) for r in rec]
     assert any("channel '/bad'" in m and "cannot be parsed" in m for m in msgs)
     assert raw.streams["good"]["data"].tolist() == list(map(float, range(10))) and "bad" not in raw.streams
+
+
+def test_geometry_msgs_stamped_types_decode(tmp_path):
+    from mcap_ros2.writer import Writer
+    from ros2_defs import POSE_STAMPED, QUATERNION_STAMPED, TWIST_STAMPED, VECTOR3_STAMPED
+
+    xyz = lambda k: {"x": 1.0 * k, "y": 2.0 * k, "z": 3.0 * k}
+    with open(tmp_path / "g.mcap", "wb") as f:
+        w = Writer(f)
+        pose = w.register_msgdef("geometry_msgs/msg/PoseStamped", POSE_STAMPED)
+        twist = w.register_msgdef("geometry_msgs/msg/TwistStamped", TWIST_STAMPED)
+        vec = w.register_msgdef("geometry_msgs/msg/Vector3Stamped", VECTOR3_STAMPED)
+        quat = w.register_msgdef("geometry_msgs/msg/QuaternionStamped", QUATERNION_STAMPED)
+        for k in range(1, 6):
+            t, ns = 100.0 + 0.1 * k, int((100.0 + 0.1 * k) * 1e9)
+            q = {"x": 0.0, "y": 0.0, "z": 0.1 * k, "w": 1.0}
+            w.write_message("/pose", pose, {"header": header(t), "pose": {"position": xyz(k), "orientation": q}}, ns)
+            w.write_message("/twist", twist, {"header": header(t), "twist": {"linear": xyz(k), "angular": xyz(-k)}}, ns)
+            w.write_message("/vec", vec, {"header": header(t), "vector": xyz(k)}, ns)
+            w.write_message("/quat", quat, {"header": header(t), "quaternion": q}, ns)
+        w.finish()
+    raw = read_log(tmp_path / "g.mcap")
+    k = np.arange(1, 6)
+    assert np.array_equal(raw.streams["pose"]["pose.position.z"], 3.0 * k)
+    assert np.array_equal(raw.streams["twist"]["twist.angular.x"], -1.0 * k)
+    assert np.array_equal(raw.streams["vec"]["vector.y"], 2.0 * k)
+    assert np.allclose(raw.streams["quat"]["quaternion.z"], 0.1 * k)
+    assert np.allclose(raw.streams["pose"]["time"], 100.0 + 0.1 * k)
+    flight = build_flight(tmp_path / "g.mcap")  # PoseStamped position maps to NED
+    assert flight.meta["profile"] == "ros2"
+    assert np.array_equal(flight.tables["gps"]["pos_d"], -3.0 * k) and np.array_equal(
+        flight.tables["gps"]["pos_n"], 2.0 * k
+    )
