@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from heliid.validate import freq
+
 __all__ = ["attitude_figure", "rates_figure", "outer_loop_figure", "path_figure", "bode_figure",
            "robustness_figure", "campaign_figure", "OUTER_LOOP_CHANNELS"]
 
@@ -139,8 +141,17 @@ def bode_figure(curves: dict[str, dict[str, Any]], path, title: str = "design lo
         w = np.asarray(cv["w"])
         for i, ch in enumerate(cv["act_names"]):
             L = np.asarray(cv["L_act"])[:, i]
-            (ln,) = axes[0].semilogx(w, 20 * np.log10(np.abs(L) + 1e-300), lw=0.8, label=f"{name} {ch}")
-            axes[1].semilogx(w, np.degrees(np.unwrap(np.angle(L))), lw=0.8, color=ln.get_color())
+            mg = freq.siso_margins(w, L)
+            tag = f"GM {float(mg['gm_db']):.1f} dB, PM {float(mg['pm_deg']):.0f}"
+            (ln,) = axes[0].semilogx(w, 20 * np.log10(np.abs(L) + 1e-300), lw=0.8, label=f"{name} {ch} ({tag})")
+            ph = np.degrees(np.unwrap(np.angle(L)))
+            axes[1].semilogx(w, ph, lw=0.8, color=ln.get_color())
+            if np.isfinite(mg["w_pm"]):  # crossover: where the phase margin is read
+                axes[0].plot(float(mg["w_pm"]), 0.0, "o", ms=4, color=ln.get_color())
+                axes[1].plot(float(mg["w_pm"]), np.interp(np.log(float(mg["w_pm"])), np.log(w), ph), "o", ms=4,
+                             color=ln.get_color())
+            if np.isfinite(mg["w_gm"]):  # phase crossover: where the gain margin is read
+                axes[0].plot(float(mg["w_gm"]), -float(mg["gm_db"]), "s", ms=4, color=ln.get_color())
         for ax_name, H in cv.get("attitude_response", {}).items():
             axes[2].semilogx(w, 20 * np.log10(np.abs(H) + 1e-300), lw=0.8, label=f"{name} {ax_name}/{ax_name}_cmd")
     axes[0].axhline(0, color="k", lw=0.6)
