@@ -96,12 +96,16 @@ def test_cli_happy_path_and_report(tmp_path):
     attitude_plant().save(model)
     out = tmp_path / "res"
     r = CliRunner().invoke(cli, ["validate", "--model", str(model), "--controller", "stabilizer", "--scenario",
-                                 "one_minus_cos_gust", "--duration", "8", "--out", str(out), "--no-report"])
+                                 "one_minus_cos_gust", "--duration", "8", "--monte-carlo", "2", "--mc-duration", "6",
+                                 "--out", str(out), "--no-report"])
     assert r.exit_code == 0, r.output
     assert (out / "validation.json").is_file() and not (out / "report.html").exists()
+    assert (out / "campaign.csv").is_file() and (out / "figures" / "campaign.png").is_file()
     r = CliRunner().invoke(cli, ["report", str(out), "--out", str(tmp_path / "rep.html")])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "rep.html").is_file() and (tmp_path / "rep.md").is_file()
+    text = (tmp_path / "rep.html").read_text()
+    assert "Monte Carlo campaign" in text and "stabilizer: 0 of 2 failed" in text
 
 
 @pytest.mark.parametrize("args,needle", [
