@@ -177,7 +177,6 @@ class _Prepared:
             "ctrl": (rows["clog"], 1 + n_clog + 10),
         }
 
-
     @property
     def noise(self):
         """The flight's sensor noise, drawn on first use (fixed order, seeded): imu, att, gps, anem."""
