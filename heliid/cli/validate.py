@@ -87,14 +87,18 @@ def validate(model_path, controller, baselines, scenario, duration, seed, monte_
         fl = res["flights"].get(n, {})
         gm = min((r["gm_db"] for r in la["loops"]), default=None) if la else None
         pm = min((r["pm_deg"] for r in la["loops"]), default=None) if la else None
+        lf = res.get("linear_flown", {}).get(n)
+        fgm = min((r["gm_db"] for r in lf["loops"]), default=None) if lf else None
+        fpm = min((r["pm_deg"] for r in lf["loops"]), default=None) if lf else None
         hov = [p for p in fl.get("phases", []) if p.get("kind") in ("hover", "flight") and p.get("flown")]
         main = max(hov, key=lambda p: p["t_end"] - p["t_start"]) if hov else {}
         status = "completed" if not fl.get("failure") else f"FAILED {fl['failure']['time']:.1f} s"
-        rows.append([n, "-" if not la else ("yes" if la["stable"] else "NO"), _f(gm), _f(pm),
+        rows.append([n, "-" if not la else ("yes" if la["stable"] else "NO"), _f(gm), _f(pm), _f(fgm), _f(fpm),
                      "-" if not rb else _f(rb["share_stable"], 4), status, _f(main.get("pos_h_rms_cm")),
                      _f(main.get("pos_h_max_cm")), _f(main.get("phi_err_rms_deg")), _f(main.get("theta_err_rms_deg"))])
     print_table(f"validation: {res['meta']['scenario']}, {res['meta']['duration_s']:g} s, seed {seed}",
-                ["controller", "stable", "min GM dB", "min PM deg", "share stable", "flight", "pos rms cm",
+                ["controller", "stable", "min GM dB", "min PM deg", "flown GM dB", "flown PM deg", "share stable",
+                 "flight", "pos rms cm",
                  "pos max cm", "phi rms deg", "theta rms deg"], rows)
     if report:
         html_path, md_path = write_report(out_dir)

@@ -116,3 +116,17 @@ def test_flown_robustness_of_the_nominal_model_reproduces_the_flown_analysis(des
         tag = "act" if r["break"] == "actuator" else "sen"
         assert row[f"gm_db_{tag}_{r['channel']}"] == pytest.approx(r["gm_db"], abs=1e-6)
         assert row[f"pm_deg_{tag}_{r['channel']}"] == pytest.approx(r["pm_deg"], abs=1e-6)
+
+
+def test_a_model_file_given_as_controller_is_a_one_line_error(designs, tmp_path):
+    from click.testing import CliRunner
+
+    from heliid.cli.main import cli
+
+    model, paths = designs
+    mpath = str(paths["hinf_ppc"].parent / "MODEL.json")
+    r = CliRunner().invoke(cli, ["validate", "--model", mpath, "--controller", mpath, "--scenario",
+                                 "one_minus_cos_gust", "--duration", "5", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    err = (r.stderr or r.output).strip()
+    assert "heliid.controller" in err and len(err.splitlines()) == 1 and "Traceback" not in err
