@@ -177,14 +177,17 @@ def robustness_figure(samples: dict[str, pd.DataFrame], path) -> Path:
     cols = [("min_gm_db", "worst loop-at-a-time GM [dB]"), ("min_pm_deg", "worst loop-at-a-time PM [deg]"),
             ("hinf_wind", "H-inf wind -> attitude/rates")]
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
-    for ax, (c, lab) in zip(axes, cols):
+    colours = {name: f"C{i}" for i, name in enumerate(samples)}  # one colour per controller in every panel
+    for ax, (c, lab), limit in zip(axes, cols, (6.0, 45.0, None)):
         for name, df in samples.items():
             if c not in df:
                 continue
             v = df[c].to_numpy(dtype=float)
             v = v[np.isfinite(v)]
             if v.size:
-                ax.hist(v, bins=40, alpha=0.5, label=f"{name} ({v.size})")
+                ax.hist(v, bins=40, alpha=0.5, color=colours[name], label=f"{name} ({v.size})")
+        if limit is not None:
+            ax.axvline(limit, color="k", ls="--", lw=0.8)
         ax.set_xlabel(lab)
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
