@@ -104,6 +104,7 @@ def run_time(**opts: Any) -> None:
     lin = linearize(params, tp).reduce(name)
     free = [f.strip() for f in opts["free"].split(",")] if opts.get("free") else None
     st = get_structure(name, params=params, linear=lin, free=free)
+    st = st.with_free([q.name for q in st.params if q.free and q.delay_of is None])  # delays held (freq. domain)
     if start is not None:
         st = st.with_values({p["name"]: float(p["value"]) for p in start.parameters if p["name"] in st.names})
     u_trim = np.array([float(tp.to_dict()["u"][i]) for i in st.inputs])

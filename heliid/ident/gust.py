@@ -185,7 +185,8 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
 def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str], outputs: Sequence[str],
                     states: Sequence[str], free: Sequence[tuple[int, int]], w_min_rad_s: float | None = None,
                     w_max_rad_s: float = 12.0, coherence_min: float = 0.6, n_freq: int = 80,
-                    E_hold: np.ndarray | None = None) -> GustFit:
+                    E_hold: np.ndarray | None = None, eps_floor: float = 0.0,
+                    cr_max_percent: float = 50.0) -> GustFit:
     """Frequency-domain estimate of E' with A held: fit of the conditioned wind-to-output FRFs.
 
     A wind component with no coherent point (e.g. vertical wind in a horizontal fan test) is not
@@ -217,6 +218,7 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
     cov = np.zeros((len(free), len(free)))
     used = {}
     held: list[str] = []
+    dropped: list[str] = []
     chi2_tot, dof_tot = 0.0, 0
     for j in range(3):
         cols = [k for k, (i, jj) in enumerate(free) if jj == j]
@@ -232,7 +234,9 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
                 continue
             # neighbouring grid points closer than the longest window's Hann resolution (4 pi / T) are not
             # independent: inflate their variance by resolution / spacing (equivalent independent points)
-            sig = np.maximum(eps[ok] * np.abs(T[ok]), 1e-12) / np.sqrt(alpha[ok])
+            # a relative-error floor: no single point is trusted beyond eps_floor (model fidelity, FRF bias),
+            # so a few points with tiny random error cannot dominate the fit
+            sig = np.maximum(np.maximum(eps[ok], eps_floor) * np.abs(T[ok]), 1e-12) / np.sqrt(alpha[ok])
             X = G[ok][:, o, :][:, [free[k][0] for k in cols]]
             rows_X.append(X)
             rows_z.append(T[ok])
@@ -249,14 +253,38 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
             continue
         X = np.vstack(rows_X)
         z = np.concatenate(rows_z)
-        s = np.concatenate(rows_s) / np.sqrt(2.0)  # per real and imaginary part
-        Xr = np.vstack([X.real, X.imag]) / np.r_[s, s][:, None]
-        zr = np.r_[z.real, z.imag] / np.r_[s, s]
-        theta, *_ = np.linalg.lstsq(Xr, zr, rcond=None)
-        v = zr - Xr @ theta
-        dof = max(len(zr) - len(theta), 1)
-        chi2 = float(v @ v) / dof
-        cj = np.linalg.pinv(Xr.T @ Xr) * max(chi2, 1.0)
+        sd = np.concatenate(rows_s) / np.sqrt(2.0)  # per real and imaginary part
+        Xr_all = np.vstack([X.real, X.imag]) / np.r_[sd, sd][:, None]
+        zr0 = np.r_[z.real, z.imag] / np.r_[sd, sd]
+        active = list(range(len(cols)))
+        fixed_val = np.array([0.0 if E_hold is None else float(np.asarray(E_hold)[free[k][0], j]) for k in cols])
+        while True:
+            # CIFER practice: an entry whose bound exceeds cr_max_percent is held (physical value or 0), refit
+            held_idx = [a for a in range(len(cols)) if a not in active]
+            zr = zr0 - (Xr_all[:, held_idx] @ fixed_val[held_idx] if held_idx else 0.0)
+            Xr = Xr_all[:, active]
+            theta, *_ = np.linalg.lstsq(Xr, zr, rcond=None)
+            v = zr - Xr @ theta
+            dof = max(len(zr) - len(theta), 1)
+            chi2 = float(v @ v) / dof
+            cj = np.linalg.pinv(Xr.T @ Xr) * max(chi2, 1.0)
+            crp = 100 * np.sqrt(np.maximum(np.diag(cj), 0)) / np.maximum(np.abs(theta), 1e-300)
+            if len(active) == 0 or crp.max() <= cr_max_percent:
+                break
+            worst = active[int(np.argmax(crp))]
+            active.remove(worst)
+            dropped.append(f"E[{states[free[cols[worst]][0]]},{WIND_BODY[j]}]")
+            if not active:
+                theta, cj, v = np.zeros(0), np.zeros((0, 0)), zr
+                break
+        full = fixed_val.copy()
+        full[active] = theta
+        cfull = np.full((len(cols), len(cols)), 0.0)
+        cfull[np.ix_(active, active)] = cj
+        for a in range(len(cols)):
+            if a not in active:
+                cfull[a, a] = np.nan
+        theta, cj = full, cfull
         chi2_tot += float(v @ v)
         dof_tot += dof
         for a, k in enumerate(cols):
@@ -267,6 +295,7 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
                 cov[k, k2] = cj[a, b]
     return GustFit("frequency", E, cr, cov, free, list(states),
                    {"points_used": used, "reduced_chi2": chi2_tot / max(dof_tot, 1), "not_identified": held,
+                    "held_cr_above_limit": dropped,
                     "w_range_rad_s": [float(w[0]), float(w[-1])], "coherence_min": coherence_min})
 
 

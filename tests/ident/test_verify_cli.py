@@ -78,9 +78,9 @@ def test_time_output_error_writes_model(setup):
     d = setup
     out = d / "MODEL_time.json"
     r = CliRunner().invoke(cli, ["identify", str(d / "doublet"), "--method", "time", "--out", str(out),
-                                 "--free", "L_b,B_lat"])
+                                 "--segments", "1-11"])
     assert r.exit_code == 0, r.output
     from heliid.ident.model_file import load_model
 
     m = load_model(out)
-    assert m.source == "identified" and m.covariance["names"] == ["L_b", "B_lat"]
+    assert m.source == "identified" and "L_b" in m.covariance["names"]

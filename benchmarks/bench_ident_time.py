@@ -1,0 +1,168 @@
+"""Benchmark of the time-domain stage on simulator flights (sensor noise, light turbulence), printing figures.
+
+Targets (issue 5):
+  1. E' of the 9-state model within 15 % (relative Frobenius norm) of linearize()'s, both methods, from
+     <= 5 minutes of gust-injection flight; prediction TIC on a held-out gust flight.
+  2. Grey-box output error recovers k_beta, Lock number, k_lat, k_lon within 5 % and ge_scale within 10 %,
+     truth inside 2 CR bounds; converges in < 60 s on 2 minutes of flight.
+  3. Verification TIC of the identified 9-state model on doublet flights <= 0.25.
+Baselines measured in the same run: E' = 0 and the physical E' for the held-out prediction, the
+physical (un-identified) model for verification, and a single nonlinear simulation of the grey-box
+flight for its timing.
+
+Run: python benchmarks/bench_ident_time.py   (about 3-5 minutes on a shared 2-core machine)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from heliid.ident.greybox import GreyBox
+from heliid.ident.ground_effect import fit_ground_effect
+from heliid.ident.gust import body_wind, default_free, fit_e_frequency, fit_e_time, relative_frobenius
+from heliid.ident.structures import get_structure
+from heliid.ident.time import OutputError
+from heliid.ident.verify import flight_table, verify
+from heliid.model import HelicopterParams, trim
+from heliid.model.linearize import linearize
+from heliid.sim import manoeuvres, simulate, wind
+from heliid.sim.wind import WindField
+
+P = HelicopterParams.paper()
+LIGHT_W20 = 7.7  # MIL-F-8785C "light" wind at 20 ft
+
+
+def combined(gust: WindField, T: float, seed: int, height: float) -> WindField:
+    d = wind.dryden(w20_m_s=LIGHT_W20, height_m=height, duration_s=T, seed=seed + 100)
+    n = min(len(gust.values), len(d.values))
+    return WindField("gust+dryden", gust.description + " + light Dryden", gust.dt, gust.values[:n] + d.values[:n],
+                     True, gust.segments)
+
+
+def gust_flight(seed: int, T: float, kind: str, toward: float, peak: float):
+    g = wind.gust_test(kind, duration_s=T, seed=seed, toward_deg=toward, peak_m_s=peak)
+    r = simulate(P, manoeuvres.hover(T), wind=combined(g, T, seed, 5.0), seed=seed)
+    assert r.failure is None, r.failure
+    return r.to_flight()
+
+
+def bench_gust(model, E_true, peak: float) -> None:
+    fl = [gust_flight(11, 150.0, "steps", 90.0, peak), gust_flight(12, 150.0, "sweep", 0.0, peak)]
+    hold = gust_flight(13, 100.0, "steps", 45.0, peak)
+    tabs = [body_wind(flight_table(f), relative=True) for f in fl]
+    u0 = model.trim["u"]
+    tabs = [t.assign(**{i: t[i] - u0[i] for i in model.inputs}) for t in tabs]
+    rows = [model.outputs.index(o) for o in model.outputs]
+    C, D = model.C[rows], model.D[rows]
+    free = default_free(model.states, E_true)
+    t0 = time.perf_counter()
+    ft = fit_e_time(model.A, model.B, C, D, tabs, model.inputs, model.outputs, model.states, free)
+    t_time = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ff = fit_e_frequency(model.A, model.B, C, D, tabs, model.inputs, model.outputs, model.states, free, E_hold=None)
+    t_freq = time.perf_counter() - t0
+    from heliid.ident.gust import _with_wind_model  # same module family: the prediction model with [B E]
+
+    hdf = body_wind(flight_table(hold), relative=True)
+    tic = {}
+    for name, E in (("time", ft.E), ("frequency", ff.E), ("physical E'", E_true), ("E' = 0", 0 * E_true)):
+        tic[name] = verify(_with_wind_model(model, E), hdf, window_s=10.0, hold="linear", rate_hz=None).tic_mean
+    print(f"\n[1] E' from 300 s of gust-injection flight (fan peak {peak:g} m/s + light Dryden), A, B held")
+    print(f"    time-domain LS   : rel. Frobenius error {100 * relative_frobenius(ft.E, E_true):6.1f} %  "
+          f"(target <= 15 %)  [{t_time:.1f} s]")
+    held = ff.details.get("held_cr_above_limit", []) + [f"column {c}" for c in ff.details.get("not_identified", [])]
+    print(f"    frequency (FRF)  : rel. Frobenius error {100 * relative_frobenius(ff.E, E_true):6.1f} %  "
+          f"(target <= 15 %)  [{t_freq:.1f} s]; entries not identified (held at 0): {', '.join(held) or 'none'}")
+    for i, j in free:
+        print(f"      E[{model.states[i]:>7},{['u', 'v', 'w'][j]}_wind] truth {E_true[i, j]:+.4f}  time "
+              f"{ft.E[i, j]:+.4f} +- {ft.cr[i, j]:.4f}  freq {ff.E[i, j]:+.4f} +- {ff.cr[i, j]:.4f}")
+    print("    held-out gust flight, mean TIC over phi, theta, p, q, r, psi: "
+          + ", ".join(f"{k} {v:.3f}" for k, v in tic.items()))
+
+
+def bench_greybox() -> None:
+    prof = manoeuvres.paper_profile(120.0)
+    ms = manoeuvres.multisine("all", duration_s=120.0, period_s=20.0, height_m=0.65)
+    t = np.arange(int(round(120.0 / ms.excitation_dt))) * ms.excitation_dt
+    gate = ((t > 22) & (t < 108)).astype(float)
+    man = dataclasses.replace(prof, excitation=ms.excitation[: len(t)] * gate[:, None],
+                              excitation_dt=ms.excitation_dt, name="paper_profile+multisine")
+    dry = wind.dryden(w20_m_s=LIGHT_W20, height_m=0.65, duration_s=120.0, seed=7)
+    dry = dataclasses.replace(dry, anemometer=True)  # the anemometer logs it (with its noise)
+    t0 = time.perf_counter()
+    r = simulate(P, man, wind=dry, seed=5)
+    t_sim = time.perf_counter() - t0
+    assert r.failure is None, r.failure
+    f = r.to_flight()
+    names = ["k_beta", "lock_number", "k_lat", "k_lon", "ge_scale"]
+    p0 = P.replace(k_beta=P.k_beta * 1.2, lock_number=P.lock_number * 0.85, k_lat=P.k_lat * 1.1,
+                   k_lon=P.k_lon * 0.9, ge_scale=P.ge_scale * 0.7)
+    gb = GreyBox(p0, names=names, outputs=("phi", "theta", "p", "q", "r", "az"), max_iter=10)
+    t0 = time.perf_counter()
+    res = gb.fit([f], segments=[[(3.0, 110.0)]])
+    t_fit = time.perf_counter() - t0
+    truth = np.array([getattr(P, n) for n in names])
+    print(f"\n[2] grey-box output error on 2 min (take-off, 0.65 m hover with multisines, landing; light Dryden "
+          f"logged by the anemometer), start 10-30 % off, {res.n_windows} windows of 2 s")
+    for n, v, tr, c in zip(names, res.values, truth, res.cr):
+        lim = 10 if n == "ge_scale" else 5
+        print(f"    {n:12s} {v:9.4f}  truth {tr:9.4f}  error {100 * (v - tr) / tr:+6.2f} % (<= {lim} %)  "
+              f"|error|/CR {abs(v - tr) / c:5.2f} (<= 2)")
+    print(f"    converged: {res.converged} in {res.iterations} iterations; wall time {t_fit:.1f} s "
+          f"(target < 60 s; {t_fit / 60:.2f} of it); one simulation of the flight: {t_sim:.2f} s "
+          f"(ratio {t_fit / t_sim:.0f}x)")
+    ge = fit_ground_effect([f], P.replace(ge_scale=0.7))
+    print(f"    ground_effect.fit_ground_effect on the same flight: ge_scale {ge.ge_scale:.3f} +- {ge.cr:.3f} "
+          f"(truth 1.000), thrust ratio at z/R {ge.table[1]['z_over_R_low']:.2f}-{ge.table[1]['z_over_R_high']:.2f}: "
+          f"measured {ge.table[1]['ratio_measured']:.3f}, model {ge.table[1]['ratio_model']:.3f}")
+
+
+def bench_verify(lin9, tp) -> None:
+    # identify the 9-state model by output error on a multisine flight, verify it on doublets not used
+    ms = simulate(P, manoeuvres.multisine("all", duration_s=60.0, height_m=5.0),
+                  wind=wind.dryden(w20_m_s=LIGHT_W20, height_m=5.0, duration_s=60.0, seed=21), seed=21).to_flight()
+    st = get_structure("paper9", params=P, linear=lin9)
+    st = st.with_free([q.name for q in st.params if q.free and q.delay_of is None])  # delays held
+    tab = flight_table(ms)
+    u0 = np.array([tp.to_dict()["u"][i] for i in st.inputs])
+    t0 = time.perf_counter()
+    oe = OutputError(st, window_s=5.0).fit(np.asarray(tab["time"]), np.asarray(tab[list(st.inputs)]) - u0,
+                                          np.asarray(tab[list(st.outputs)]))
+    t_oe = time.perf_counter() - t0
+    A, B, C, D = oe.matrices
+    from heliid.ident.model_file import IdentifiedModel
+
+    ident = IdentifiedModel(A=A, B=B, C=C, D=D, states=list(st.states), inputs=list(st.inputs),
+                            outputs=list(st.outputs), trim=tp.to_dict(),
+                            input_delay_s=dict(zip(st.inputs, map(float, st.delays(st.values_with(oe.theta))))))
+    phys = lin9.to_model()
+    print(f"\n[3] verification on doublet flights not used for identification (light Dryden, unmeasured); "
+          f"9-state model by output error on a 60 s multisine ({oe.iterations} iterations, {t_oe:.1f} s)")
+    for k, axis in enumerate(("lat", "lon", "ped")):
+        d = simulate(P, manoeuvres.doublet(axis, duration_s=15.0), seed=30 + k,
+                     wind=wind.dryden(w20_m_s=LIGHT_W20, height_m=5.0, duration_s=15.0, seed=40 + k)).to_flight()
+        vi = verify(ident, d)
+        vp = verify(phys, d, outputs=list(ident.outputs))
+        print(f"    doublet {axis}: identified TIC " + " ".join(f"{o} {vi.tic[o]:.3f}" for o in vi.outputs)
+              + f" | max {max(vi.tic.values()):.3f} (target <= 0.25), window {vi.window_s} s; "
+              f"physical model max TIC {max(vp.tic.values()):.3f}; white residuals {int(vi.residuals.white.sum())}"
+              f"/{len(vi.outputs)}")
+
+
+def main() -> None:
+    t_all = time.perf_counter()
+    tp = trim(P, height=5.0)
+    lin9 = linearize(P, tp).reduce("paper9")
+    model = lin9.to_model()  # A, B held: the physical linearization stands in for identified values here
+    for peak in (3.0, 1.5):
+        bench_gust(model, lin9.E, peak)
+    bench_greybox()
+    bench_verify(lin9, tp)
+    print(f"\ntotal {time.perf_counter() - t_all:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
