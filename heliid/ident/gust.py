@@ -162,7 +162,7 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
     y = data[:, m + 3:]
     free = [(int(i), int(j)) for i, j in free]
 
-    def mats(theta):
+    def mats(theta):  # eq. 18: x' = A x + B u + E' V_wind, the wind as three more inputs
         E = np.zeros((n, 3))
         for (i, j), v in zip(free, theta):
             E[i, j] = v
@@ -206,7 +206,7 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
                        w_max_rad_s=w_max_rad_s, n_freq=n_freq)
     w = frf.freq_rad_s
     m = len(inputs)
-    # G(jw) = C (jw I - A)^-1: [f, out, state]
+    # G(jw) = C (jw I - A)^-1: [f, out, state]; the wind response is G E' (eq. 18)
     Gs = np.linalg.solve(1j * w[:, None, None] * np.eye(n)[None] - A[None],
                          np.broadcast_to(np.eye(n), (len(w), n, n)).astype(complex))
     G = C[None] @ Gs
