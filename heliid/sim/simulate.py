@@ -13,7 +13,7 @@ from typing import Any, Callable
 import numpy as np
 
 from heliid import __version__
-from heliid.errors import ParameterError
+from heliid.errors import ParameterError, TrimError
 from heliid.sim.engine import FailureLimits, FlightSetup, run_setups
 from heliid.sim.manoeuvres import Manoeuvre, build_manoeuvre
 from heliid.sim.result import SimResult, build_tables
@@ -67,7 +67,12 @@ def _prepare(params=None, manoeuvre: Manoeuvre | str = "hover", wind: WindField 
     i_hover = int(np.argmin(man.reference[:, 2]))
     hover_height = float(-man.reference[i_hover, 2])
     need_trim = controller is None or initial is None
-    trim_point = trim(params, height=hover_height, psi=0.0, wind_ned=tuple(wind0)) if need_trim else None
+    try:
+        trim_point = trim(params, height=hover_height, psi=0.0, wind_ned=tuple(wind0))
+    except TrimError:
+        if need_trim:
+            raise
+        trim_point = None  # e.g. an unflyable test helicopter given its own controller and initial state
     if initial is None:
         if man.start == "ground":
             x0 = _ground_state(params, ref0, trim_point)
@@ -139,6 +144,8 @@ def simulate(params=None, manoeuvre: Manoeuvre | str = "hover", wind: WindField 
     seed gives the same flight bit for bit). initial : None (trim at the reference's start, or resting
     on the skids for a ground start), a TrimPoint, or a 23-state array. A failure (NaN, divergence,
     attitude limit, hard ground impact) ends the flight and is reported in ``SimResult.failure``.
+    The controller's ``initial_state`` receives the hover trim at the manoeuvre's hover point (None only
+    when no trim exists and both ``controller`` and ``initial`` were given).
     """
     ctx = _prepare(params, manoeuvre, wind, controller, duration_s, seed, dt, sensors, initial, limits)
     raw = run_setups([ctx.setup], progress=progress)[0]
