@@ -16,6 +16,7 @@ import re
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import pandas as pd
 
 from heliid import __version__
@@ -29,7 +30,7 @@ from heliid.validate.guidelines import check
 from heliid.validate.linear import as_linear_controller, linear_analysis
 from heliid.validate.montecarlo import fly_cases, make_cases, summarize_campaign
 from heliid.validate.report import RESULTS_FILE, encode_infinities
-from heliid.validate.robust import robustness
+from heliid.validate.robust import input_uncertainty, robustness
 from heliid.validate.scenarios import build_scenario
 
 __all__ = ["validate", "controller_name"]
@@ -119,6 +120,9 @@ def validate(model, controller, baselines=(), scenario: str = "paper", out_dir: 
             rb = robustness(mdl, lc, n=robustness_samples, seed=seed, overrides=overrides, name=n)
             res["robustness"][n] = rb.to_dict()
             samples[n] = rb.samples
+            iu = input_uncertainty(mdl, lc, mdl.sample(robustness_samples, np.random.default_rng(seed)))
+            res["robustness"][n]["input_uncertainty"] = {k: v for k, v in iu.items()
+                                                         if k not in ("w", "l_I", "sigma_T_I")}
             if n in flown:  # the same draws (same seed) through the loop as flown
                 rf = flown_robustness(mdl, spec, n=robustness_samples, seed=seed, overrides=overrides, name=n)
                 res["robustness_flown"][n] = rf.to_dict()

@@ -237,6 +237,15 @@ def _robust_and_rest(res, figs, out) -> None:
         tabs.append((f"{n}: {rb['n']} models sampled from the covariance (seed {rb.get('seed')}); share stable "
                      f"{_fmt(rb['share_stable'], 4)}; worst: {json.dumps(rb.get('worst', {}))}",
                      ["quantity (stable samples)", "min", "p5", "median", "p95", "max"], rrows))
+        iu = rb.get("input_uncertainty")
+        if iu:
+            wt = iu.get("weight") or {}
+            tabs.append((f"{n}: multiplicative input uncertainty covering the samples ({iu['note']})",
+                         ["max l_I", "max sigma(T_I) l_I", "at [rad/s]", "RS test", "unexplained", "W r0",
+                          "W r_inf", "W tau [s]"],
+                         [[iu.get("l_I_max"), iu["rs_peak"], iu["w_rs_peak"],
+                           {True: "robustly stable", False: "not shown", None: "n/a"}[iu["robustly_stable"]],
+                           iu["unexplained_max"], wt.get("r0"), wt.get("r_inf"), wt.get("tau_s")]]))
     if tabs:
         out.append(("Robustness from identification", tabs, [k for k in figs if k.startswith("robust")], ""))
     # flights

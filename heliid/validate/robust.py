@@ -28,7 +28,7 @@ from heliid.validate.linear import (
     match_signals,
 )
 
-__all__ = ["robustness", "RobustnessResult", "stack_models", "summarize_samples"]
+__all__ = ["robustness", "RobustnessResult", "stack_models", "summarize_samples", "input_uncertainty"]
 
 
 @dataclass
@@ -188,3 +188,62 @@ def summarize_samples(df: pd.DataFrame, label: str, seed, overrides=None) -> Rob
         check("phase_margin_deg", df["min_pm_deg"].min(), f"{label} worst of {n} samples", overrides),
     ]
     return RobustnessResult(label, n, seed, share, df, summary, worst, checks)
+
+
+def input_uncertainty(model, controller, models, w: np.ndarray | None = None, chunk: int = 100) -> dict[str, Any]:
+    """Multiplicative input uncertainty covering the sampled models, and the robust-stability test with it.
+
+    Per frequency, each sample's plant is written P_k = P0 (I + D_k) in the least-squares sense,
+    D_k = P0^+ (P_k - P0) (P0 is tall: states x inputs); l_I(w) = max_k sigma_max(D_k) and ``unexplained``
+    = max_k ||P_k - P0 (I + D_k)|| / ||P_k - P0|| says how much of the spread the input form misses.
+    Robust stability for every plant P0 (I + W D), ||D|| <= 1 with |W| >= l_I holds if
+    sigma_max(T_I) l_I < 1 at every frequency (T_I = L (I + L)^-1 at the actuators, nominal loop):
+    ``rs_peak`` = max_w sigma_max(T_I) l_I. A first-order weight W(s) = (tau s + r0) / (tau s / r_inf + 1)
+    is fitted above l_I (the candidate on a parameter grid with the smallest max |W| sigma(T_I)). The test
+    only counts (``robustly_stable`` not None) when the input form explains the spread (``covers``).
+    """
+    ctrl = as_linear_controller(controller)
+    mp = match_signals(model, ctrl)
+    w = freq.frequency_grid(1e-2, 1e3, 200) if w is None else np.asarray(w, dtype=float)
+    nom = loop_responses(model.A, model.B, ctrl, mp, w, full=False)
+    P0 = nom["P"]  # (n_w, n, m)
+    T_I = -nom["M_u"] @ nom["S_u"]  # L (I + L)^-1 with L = -M_u
+    sT = freq.sigma_max(T_I)
+    pinv = np.linalg.pinv(P0)
+    A, B, _ = stack_models(models)
+    lI = np.zeros(w.size)
+    unexplained = np.zeros(w.size)
+    for c0 in range(0, len(models), chunk):
+        sl = slice(c0, min(len(models), c0 + chunk))
+        Pk = loop_responses(A[sl], B[sl], ctrl, mp, w, full=False)["P"]
+        dP = Pk - P0
+        D = pinv @ dP
+        lI = np.maximum(lI, freq.sigma_max(D).max(0))
+        res = np.linalg.norm(dP - P0 @ D, axis=(-2, -1)) / np.maximum(np.linalg.norm(dP, axis=(-2, -1)), 1e-300)
+        unexplained = np.maximum(unexplained, res.max(0))
+    rs = sT * lI
+    # first-order weight covering l_I: grid over (r0, r_inf, tau)
+    best = None
+    s = 1j * w
+    for r0 in np.geomspace(max(lI.min(), 1e-4), max(lI.max(), 1e-4), 12):
+        for rinf in np.geomspace(max(lI.max(), 1e-4), 50 * max(lI.max(), 1e-4), 8):
+            for tau in np.geomspace(1.0 / w[-1], 1.0 / w[0], 40):
+                W = np.abs((tau * s + r0) / (tau * s / rinf + 1))
+                if np.all(W >= lI) and (best is None or np.max(W * sT) < best[0]):
+                    best = (float(np.max(W * sT)), float(r0), float(rinf), float(tau))
+    weight = None if best is None else {"r0": best[1], "r_inf": best[2], "tau_s": best[3], "rs_peak": best[0]}
+    i = int(np.argmax(rs))
+    covers = bool(unexplained.max() <= COVER_TOLERANCE)
+    return {"w": w, "l_I": lI, "sigma_T_I": sT, "l_I_max": float(lI.max()), "rs_peak": float(rs[i]),
+            "w_rs_peak": float(w[i]),
+            "covers": covers, "robustly_stable": bool(rs[i] < 1.0) if covers else None,
+            "unexplained_max": float(unexplained.max()), "weight": weight, "n_models": len(models),
+            "inputs": list(ctrl.inputs),
+            "note": ("the input-multiplicative form describes the sampled plants" if covers else
+                     f"the input-multiplicative form leaves up to {100 * unexplained.max():.0f} % of the sampled "
+                     "plants' spread unexplained (parameters acting like state/output uncertainty): no "
+                     "robust-stability conclusion from this weight")}
+
+
+#: largest share of the sampled spread the input-multiplicative form may leave out for its RS test to count
+COVER_TOLERANCE = 0.1

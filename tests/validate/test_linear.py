@@ -265,3 +265,27 @@ def test_loop_gain_margins_match_a_closed_loop_eigenvalue_sweep():
         up = next((k for k in ks if k > 1 and unstable(k)), None)
         r = rows["actuator", nm]
         assert up is not None and 10 ** (r["gm_up_db"] / 20) == pytest.approx(up, rel=3e-3)
+
+
+def test_input_uncertainty_of_an_exactly_multiplicative_spread():
+    from heliid.validate.robust import input_uncertainty
+
+    # only the input gain is uncertain: P_k = P0 (1 + d_k) exactly, d_k = (b_k - b0) / b0
+    b0, k = 2.0, 1.5
+    model = IdentifiedModel(A=[[-1.0]], B=[[b0]], C=[[1.0]], D=[[0.0]], states=["p"], inputs=["delta_lat"],
+                            outputs=["p"], parameters=[{"name": "Lb", "value": b0}],
+                            parameter_map=[{"parameter": "Lb", "matrix": "B", "row": 0, "col": 0}],
+                            covariance={"names": ["Lb"], "matrix": [[0.3**2]]})
+    ctrl = LinearController(F=[[-k]], states=["p"], inputs=["delta_lat"])
+    models = model.sample(300, np.random.default_rng(2))
+    w = freq.frequency_grid(1e-3, 1e3, 300)
+    iu = input_uncertainty(model, ctrl, models, w=w)
+    d = np.array([abs(m.B[0, 0] - b0) / b0 for m in models])
+    assert iu["l_I_max"] == pytest.approx(d.max(), rel=1e-9)
+    assert iu["unexplained_max"] < 1e-9 and iu["covers"]
+    t_peak = 2 * k * b0 / 2 / (1 + k * b0)  # |T| = k b0 / |jw + 1 + k b0|, largest at w -> 0
+    assert iu["rs_peak"] == pytest.approx(t_peak * d.max(), rel=1e-4)
+    assert iu["robustly_stable"] == (t_peak * d.max() < 1)
+    W = iu["weight"]
+    Wjw = np.abs((W["tau_s"] * 1j * w + W["r0"]) / (W["tau_s"] * 1j * w / W["r_inf"] + 1))
+    assert np.all(Wjw >= iu["l_I"] - 1e-12)
