@@ -81,6 +81,13 @@ def bench_gust(model, E_true, peak: float) -> None:
               f"{ft.E[i, j]:+.4f} +- {ft.cr[i, j]:.4f}  freq {ff.E[i, j]:+.4f} +- {ff.cr[i, j]:.4f}")
     print("    held-out gust flight, mean TIC over phi, theta, p, q, r, psi: "
           + ", ".join(f"{k} {v:.3f}" for k, v in tic.items()))
+    # E' depends on the operating point: the tail rotor and the speed flapping are nonlinear in side wind.
+    # The same linearize() at a steady wind of half the fan peak shows what slope the gusts average over.
+    E_mid = linearize(P, trim(P, height=5.0, wind_ned=(0.0, peak / 2, 0.0))).reduce("paper9").E
+    err_mid = 100 * np.linalg.norm(ft.E[:, 1] - E_mid[:, 1]) / np.linalg.norm(E_mid[:, 1])
+    print(f"    for reference, linearize() in a steady {peak / 2:g} m/s side wind: E[p,v] {E_mid[2, 1]:+.4f}, "
+          f"E[r,v] {E_mid[6, 1]:+.4f} (zero wind: {E_true[2, 1]:+.4f}, {E_true[6, 1]:+.4f}); time-domain E' "
+          f"v-column error against it: {err_mid:.1f} %")
 
 
 def bench_greybox() -> None:
@@ -144,12 +151,13 @@ def bench_verify(lin9, tp) -> None:
     for k, axis in enumerate(("lat", "lon", "ped")):
         d = simulate(P, manoeuvres.doublet(axis, duration_s=15.0), seed=30 + k,
                      wind=wind.dryden(w20_m_s=LIGHT_W20, height_m=5.0, duration_s=15.0, seed=40 + k)).to_flight()
-        vi = verify(ident, d)
-        vp = verify(phys, d, outputs=list(ident.outputs))
-        print(f"    doublet {axis}: identified TIC " + " ".join(f"{o} {vi.tic[o]:.3f}" for o in vi.outputs)
-              + f" | max {max(vi.tic.values()):.3f} (target <= 0.25), window {vi.window_s} s; "
-              f"physical model max TIC {max(vp.tic.values()):.3f}; white residuals {int(vi.residuals.white.sum())}"
-              f"/{len(vi.outputs)}")
+        for win in (None, 5.0):
+            vi = verify(ident, d, window_s=win)
+            vp = verify(phys, d, outputs=list(ident.outputs), window_s=win)
+            print(f"    doublet {axis} (window {win or 'whole 15'} s): identified TIC "
+                  + " ".join(f"{o} {vi.tic[o]:.3f}" for o in vi.outputs)
+                  + f" | max {max(vi.tic.values()):.3f} (target <= 0.25); physical model max TIC "
+                  f"{max(vp.tic.values()):.3f}; white residuals {int(vi.residuals.white.sum())}/{len(vi.outputs)}")
 
 
 def main() -> None:
