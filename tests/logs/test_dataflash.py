@@ -335,6 +335,7 @@ def test_malicious_tiny_records_do_not_blow_up_memory(tmp_path):
     data = _fmt(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns") + fmt + b"\xa3\x95\x05" * 300_000
     p = tmp_path / "tiny.bin"
     p.write_bytes(data)
+    _read(p)  # warm-up: module imports are not what we measure
     tracemalloc.start()
     raw = _read(p)
     _, peak = tracemalloc.get_traced_memory()

@@ -184,6 +184,28 @@ def _walk(buf, start, stops, known, want, out_pos, events):
     return info
 
 
+class _Runaway(Exception):
+    """pyulog read far more than the file holds: it is looping on damaged data."""
+
+
+class _BudgetIO(io.BytesIO):
+    """The bytes pyulog parses, with a read budget (pyulog can seek backwards forever on some damage)."""
+
+    def __init__(self, data: bytes):
+        super().__init__(data)
+        # a clean parse reads every byte once or twice, in two calls per message of >= 3 bytes
+        self._bytes_left = 4 * len(data) + (1 << 20)
+        self._calls_left = len(data) + 10_000
+
+    def read(self, size: int | None = -1) -> bytes:
+        out = super().read(size)
+        self._bytes_left -= len(out)
+        self._calls_left -= 1
+        if self._bytes_left < 0 or self._calls_left < 0:
+            raise _Runaway()
+        return out
+
+
 def _cstr(b: bytes) -> str:
     return b.decode("utf-8", errors="replace")
 
@@ -347,6 +369,13 @@ def _flight_modes(ulog, last_us: int) -> list[dict[str, Any]]:
     return segs
 
 
+def _version_str(ulog) -> str | None:
+    try:
+        return ulog.get_version_info_str()
+    except (TypeError, ValueError, KeyError):  # a damaged ver_sw_release entry
+        return None
+
+
 def _plain(v: Any) -> Any:
     if isinstance(v, np.generic):
         return v.item()
@@ -403,11 +432,20 @@ def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
     captured = io.StringIO()
     try:
         with contextlib.redirect_stdout(captured):
-            ulog = ULog(io.BytesIO(parse_data))
+            try:
+                ulog = ULog(_BudgetIO(parse_data))
+            except _Runaway:
+                # pyulog loops (or crawls byte by byte) on some damage; keep what precedes the first damage.
+                stop = int(events[0, 0]) if info[_N_CORRUPT] else int(info[_LAST_END])
+                warnings.append(f"{spath}: byte {stop}: pyulog does not get through the damaged data after this "
+                                f"offset; only the {stop} bytes before it were parsed")
+                ulog = ULog(_BudgetIO(parse_data[:stop]))
+    except _Runaway:
+        raise LogFormatError("pyulog cannot get through this file's definitions", spath) from None
     except ULogException as exc:
         raise LogFormatError(str(exc), spath) from None
-    except (RecursionError, MemoryError, ValueError, TypeError, KeyError, IndexError, OverflowError) as exc:
-        raise LogFormatError(f"ULog definitions cannot be parsed ({type(exc).__name__}: {exc})", spath) from None
+    except Exception as exc:  # pyulog is a third-party parser fed damaged bytes: anything it raises is about them
+        raise LogFormatError(f"pyulog cannot parse this file ({type(exc).__name__}: {exc})", spath) from None
     for line in captured.getvalue().splitlines():
         if line.strip():
             warnings.append(f"{spath}: pyulog: {line.strip()}")
@@ -473,7 +511,7 @@ def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
         "sys_name": ulog.msg_info_dict.get("sys_name"),
         "ver_hw": ulog.msg_info_dict.get("ver_hw"),
         "ver_sw": ulog.msg_info_dict.get("ver_sw"),
-        "ver_sw_release": ulog.get_version_info_str(),
+        "ver_sw_release": _version_str(ulog),
         "param_changes": [{"time": float(t) * 1e-6, "name": n, "value": _plain(v)}
                           for t, n, v in ulog.changed_parameters],
         "dropouts": dropouts,
