@@ -90,6 +90,19 @@ def bench_gust(model, E_true, peak: float) -> None:
           f"v-column error against it: {err_mid:.1f} %")
 
 
+def bench_gust_hover(peak: float = 1.5) -> None:
+    """E' of the full hover model (u, v, w states: absolute wind, no relative-wind substitution), time method."""
+    from heliid.ident.gust import identify_gust
+
+    linh = linearize(P, trim(P, height=5.0)).reduce("hover")
+    fl = [gust_flight(11, 150.0, "steps", 90.0, peak), gust_flight(12, 150.0, "sweep", 0.0, peak)]
+    t0 = time.perf_counter()
+    res = identify_gust(linh.to_model(), fl, E_physical=linh.E, methods=("time",))
+    f = res.fits["time"]
+    print(f"\n[1b] E' of the 12-state hover model, time method, same 300 s ({peak:g} m/s fan): rel. Frobenius "
+          f"error {100 * relative_frobenius(f.E, linh.E):.1f} % [{time.perf_counter() - t0:.1f} s]")
+
+
 def bench_greybox() -> None:
     prof = manoeuvres.paper_profile(120.0)
     ms = manoeuvres.multisine("all", duration_s=120.0, period_s=20.0, height_m=0.65)
@@ -167,6 +180,7 @@ def main() -> None:
     model = lin9.to_model()  # A, B held: the physical linearization stands in for identified values here
     for peak in (3.0, 1.5):
         bench_gust(model, lin9.E, peak)
+    bench_gust_hover()
     bench_greybox()
     bench_verify(lin9, tp)
     print(f"\ntotal {time.perf_counter() - t_all:.0f} s")
