@@ -59,7 +59,8 @@ NAV_STATE_NAMES = {
 }
 
 # walk() info slots
-_N_MSGS, _LAST_END, _TRUNC_POS, _TRUNC_TYPE, _TRUNC_SIZE, _N_CORRUPT, _NOSYNC_POS, _SKIPPED, _NWANT = range(9)
+(_N_MSGS, _LAST_END, _TRUNC_POS, _TRUNC_TYPE, _TRUNC_SIZE, _N_CORRUPT, _NOSYNC_POS, _SKIPPED, _NWANT,
+ _N_UNKNOWN) = range(10)
 _MAX_EVENTS = 64
 _KNOWN_TYPES = np.zeros(256, dtype=np.bool_)
 _KNOWN_TYPES[[ord(c) for c in "FDIMPQARSOLCB"]] = True
@@ -127,7 +128,7 @@ def _walk(buf, start, stops, known, want, out_pos, events):
     ``events[k] = (offset, bytes skipped)`` for the first corrupt headers. Returns the info array.
     """
     n = buf.size
-    info = np.zeros(9, dtype=np.int64)
+    info = np.zeros(10, dtype=np.int64)
     info[_LAST_END] = start
     info[_TRUNC_POS] = -1
     info[_TRUNC_TYPE] = -1
@@ -174,6 +175,8 @@ def _walk(buf, start, stops, known, want, out_pos, events):
             info[_TRUNC_SIZE] = size
             break
         info[_N_MSGS] += 1
+        if not known[typ]:
+            info[_N_UNKNOWN] += 1
         if want[typ]:
             j = info[_NWANT]
             if j < out_pos.size:
@@ -433,7 +436,9 @@ def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
     try:
         with contextlib.redirect_stdout(captured):
             try:
-                ulog = ULog(_BudgetIO(parse_data))
+                # A clean chain of known messages cannot send pyulog backwards: no read budget needed there.
+                clean = info[_N_CORRUPT] == 0 and info[_N_UNKNOWN] == 0
+                ulog = ULog(io.BytesIO(parse_data) if clean else _BudgetIO(parse_data))
             except _Runaway:
                 # pyulog loops (or crawls byte by byte) on some damage; keep what precedes the first damage.
                 stop = int(events[0, 0]) if info[_N_CORRUPT] else int(info[_LAST_END])

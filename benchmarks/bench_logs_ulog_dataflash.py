@@ -1,0 +1,260 @@
+"""ULog and DataFlash import speed against the reference parsers, measured in the same run.
+
+    python benchmarks/bench_logs_ulog_dataflash.py [--repeat 3] [--scale 25]
+
+1. DataFlash: heliid's numpy reader (read_dataflash: every value of every record decoded into numpy
+   columns; streams become DataFrames on first access, so "+frames" also builds all of them) against
+   pymavlink's ``recv_match()`` loop over the same file (open + iterate every message, nothing stored),
+   on the real logs and on a larger synthetic log made by repeating the real log's records with shifted
+   TimeUS. The values are checked equal (every field of every stream; pymavlink's own parse) before timing.
+   Target: >= 20x.
+2. ULog: a full import (read_ulog + profile mapping + the canonical tables written as Parquet) against
+   pyulog's bare ``ULog(path)`` parse, on the real logs and on a larger synthetic log made by repeating
+   a real log's data section with shifted timestamps. Target: <= 1.5x. The end-to-end ``import_log``
+   (which also resamples, checks quality, hashes the file and writes the folder atomically) is printed
+   for information.
+
+Best of ``--repeat`` runs each, warm (numba compiled, modules imported). The machine is shared: figures are
+pessimistic, the ratios are what matters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import os
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+REAL = ROOT.parent / "shared" / "data" / "real-logs"
+warnings.simplefilter("ignore")
+
+
+def best(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+# ---------------------------------------------------------------- DataFlash
+def pymavlink_loop(path):
+    from pymavlink import mavutil
+
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        m = mavutil.mavlink_connection(str(path))
+        n = 0
+        while m.recv_match() is not None:
+            n += 1
+    return n
+
+
+def pymavlink_values(path):
+    from pymavlink import mavutil
+
+    out = {}
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        m = mavutil.mavlink_connection(str(path))
+        while (msg := m.recv_match()) is not None:
+            name = msg.get_type()
+            if name in ("FMT", "FMTU", "UNIT", "MULT"):
+                continue
+            inst = msg.fmt.instance_field
+            key = name if inst is None else f"{name}[{getattr(msg, inst)}]"
+            d = out.setdefault(key, {})
+            for col in msg.fmt.columns:
+                d.setdefault(col, []).append(getattr(msg, col))
+    return out
+
+
+def heliid_dataflash(path):
+    from heliid.logs.readers.dataflash import read_dataflash
+
+    raw = read_dataflash(path)
+    return raw, dict(raw.streams)
+
+
+def check_dataflash_values(path):
+    raw, frames = heliid_dataflash(path)
+    ref = pymavlink_values(path)
+    nvals = 0
+    for key, fields in ref.items():
+        if "TimeUS" not in fields and "TimeMS" not in fields:
+            continue
+        df = frames[key]
+        for col, vals in fields.items():
+            if vals and hasattr(vals[0], "typecode"):
+                arr = np.array([list(v) for v in vals])
+                ours = np.stack([df[f"{col}[{j}]"].to_numpy() for j in range(arr.shape[1])], axis=1)
+                same = np.array_equal(ours, arr)
+            elif vals and isinstance(vals[0], (str, bytes)):
+                same = list(df[col]) == vals
+            else:
+                same = np.array_equal(df[col].to_numpy(np.float64), np.asarray(vals, np.float64), equal_nan=True)
+            if not same:
+                raise SystemExit(f"VALUES DIFFER: {path.name} {key}.{col}")
+            nvals += len(vals)
+    return nvals
+
+
+def synthetic_dataflash(src: Path, copies: int, out: Path) -> Path:
+    """The real log's records repeated ``copies`` times, TimeUS shifted so time keeps increasing."""
+    from heliid.logs.readers import dataflash as D
+
+    data = src.read_bytes()
+    buf = np.frombuffer(data, np.uint8)
+    ev = np.zeros((64, 2), np.int64)
+    e, eu = np.empty(0, np.int64), np.empty(0, np.uint8)
+    n = int(D._walk(buf, e, eu, e, ev)[0])
+    pos, typ, ver = np.empty(n, np.int64), np.empty(n, np.uint8), np.empty(n, np.int64)
+    D._walk(buf, pos, typ, ver, ev)
+    raw = D.read_dataflash(src)
+    timed = {int(t) for t in np.unique(typ)} - {0x80}
+    # types whose first field is TimeUS (uint64 at payload offset 0)
+    fmt_pos = pos[typ == 0x80]
+    first_q = set()
+    for p in fmt_pos.tolist():
+        t, fmt, cols = data[p + 3], data[p + 9:p + 25].split(b"\0")[0], data[p + 25:p + 89].split(b"\0")[0]
+        if fmt[:1] == b"Q" and cols.split(b",")[0] == b"TimeUS":
+            first_q.add(t)
+    shift_pos = pos[np.isin(typ, sorted(first_q & timed))] + 3
+    header_end = int(pos[np.flatnonzero(~np.isin(typ, [0x80]))[0]])
+    span_us = int((raw.streams["ATT"]["TimeUS"].iloc[-1] - raw.streams["ATT"]["TimeUS"].iloc[0]) + 1_000_000)
+    body = np.frombuffer(data[header_end:], np.uint8)
+    rel = shift_pos - header_end
+    idx = rel[:, None] + np.arange(8)
+    with open(out, "wb") as f:
+        f.write(data[:header_end])
+        for k in range(copies):
+            chunk = body.copy()
+            t = chunk[idx].view("<u8").reshape(-1) + np.uint64(k * span_us)
+            chunk[idx] = t.view(np.uint8).reshape(-1, 8)
+            f.write(chunk.tobytes())
+    return out
+
+
+# ---------------------------------------------------------------- ULog
+def pyulog_parse(path):
+    from pyulog import ULog
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        return ULog(str(path))
+
+
+def heliid_ulog_import(path, outdir):
+    """read_ulog + profile mapping + canonical tables written as Parquet (what an import costs)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from heliid.logs.mapping import apply_profile, choose_profile
+    from heliid.logs.readers.ulog import read_ulog
+
+    raw = read_ulog(path)
+    tables = apply_profile(raw, choose_profile(raw))
+    for name, df in tables.items():
+        table = pa.table({c: df[c].to_numpy() for c in df.columns})
+        pq.write_table(table, os.path.join(outdir, f"{name}.parquet"))
+    return tables
+
+
+def synthetic_ulog(src: Path, copies: int, out: Path) -> Path:
+    """A real ULog's data section repeated ``copies`` times with every D message's timestamp shifted."""
+    from heliid.logs.readers import ulog as U
+
+    data = src.read_bytes()
+    buf = np.frombuffer(data, np.uint8)
+    want = np.zeros(256, np.bool_)
+    want[ord("D")] = True
+    ev = np.zeros((64, 2), np.int64)
+    stops = np.array([len(data)], np.int64)
+    info = U._walk(buf, 16, stops, U._KNOWN_TYPES, want, np.empty(0, np.int64), ev)
+    dpos = np.empty(int(info[8]), np.int64)
+    U._walk(buf, 16, stops, U._KNOWN_TYPES, want, dpos, ev)
+    body_start = int(dpos[0])  # definitions and the first subscriptions stay once, in front
+    ts = buf[(dpos[:, None] + 5 + np.arange(8))].copy().view("<u8").reshape(-1)
+    span = int(ts.max() - ts[ts > 0].min()) + 1_000_000
+    body = np.frombuffer(data[body_start:], np.uint8)
+    idx = (dpos - body_start)[:, None] + 5 + np.arange(8)
+    with open(out, "wb") as f:
+        f.write(data[:body_start])
+        for k in range(copies):
+            chunk = body.copy()
+            t = chunk[idx].view("<u8").reshape(-1)
+            t = np.where(t > 0, t + np.uint64(k * span), t)
+            chunk[idx] = t.view(np.uint8).reshape(-1, 8)
+            f.write(chunk.tobytes())
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--scale", type=int, default=25, help="copies of the real log in the synthetic large logs")
+    args = ap.parse_args()
+    if not (REAL / "dataflash").is_dir() or not (REAL / "ulog").is_dir():
+        print(f"real logs not found under {REAL}: nothing to measure")
+        return 0
+    tmp = Path(tempfile.mkdtemp(prefix="bench_logs_"))
+    print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} (shared; timings pessimistic)")
+
+    print("\n== DataFlash: heliid numpy reader vs pymavlink recv_match loop (target >= 20x)")
+    bins = sorted((REAL / "dataflash").glob("*.bin"))
+    big = synthetic_dataflash(REAL / "dataflash" / "arduplane_manual.bin", args.scale, tmp / "big.bin")
+    print(f"{'file':34s} {'MB':>6s} {'msgs':>8s} {'values':>9s} {'pymavlink s':>11s} {'heliid s':>9s} "
+          f"{'ratio':>7s} {'+frames s':>9s} {'ratio':>7s}")
+    df_ratios, df_ratios_frames = [], []
+    for path in bins + [big]:
+        heliid_dataflash(path)  # warm
+        nvals = check_dataflash_values(path)
+        nmsg = pymavlink_loop(path)
+        t_ref = best(lambda p=path: pymavlink_loop(p), max(1, args.repeat - 1) if path == big else args.repeat)
+        t_ours = best(lambda p=path: heliid_dataflash(p), args.repeat)
+        from heliid.logs.readers.dataflash import read_dataflash
+
+        t_lazy = best(lambda p=path: read_dataflash(p), args.repeat)
+        df_ratios.append(t_ref / t_lazy)
+        df_ratios_frames.append(t_ref / t_ours)
+        name = path.name if path != big else f"synthetic {args.scale}x arduplane_manual"
+        print(f"{name:34s} {path.stat().st_size / 1e6:6.2f} {nmsg:8d} {nvals:9d} {t_ref:11.4f} {t_lazy:9.4f} "
+              f"{t_ref / t_lazy:6.1f}x {t_ours:9.4f} {t_ref / t_ours:6.1f}x")
+    print("values: every field of every stream equal to pymavlink's (checked before timing)")
+    for label, r in (("values decoded", df_ratios), ("+ every DataFrame built", df_ratios_frames)):
+        verdict = "MET" if min(r) >= 20 else "MISSED"
+        print(f"DataFlash ratio ({label}): min {min(r):.1f}x, large file {r[-1]:.1f}x (target >= 20x on every "
+              f"file: {verdict})")
+
+    print("\n== ULog: full import (read + map + Parquet) vs pyulog bare parse (target <= 1.5x)")
+    ulgs = sorted((REAL / "ulog").glob("*.ulg"))
+    bigu = synthetic_ulog(REAL / "ulog" / "px4_vtol_small.ulg", args.scale, tmp / "big.ulg")
+    from heliid.logs import import_log
+
+    print(f"{'file':34s} {'MB':>6s} {'pyulog s':>9s} {'import s':>9s} {'ratio':>6s} {'import_log s':>12s} "
+          f"{'ratio':>6s}")
+    u_ratios = []
+    for path in ulgs + [bigu]:
+        out = tmp / f"pq_{path.stem}"
+        out.mkdir(exist_ok=True)
+        heliid_ulog_import(path, out)  # warm
+        t_ref = best(lambda p=path: pyulog_parse(p), args.repeat)
+        t_imp = best(lambda p=path, o=out: heliid_ulog_import(p, o), args.repeat)
+        t_full = best(lambda p=path: import_log(p, tmp / f"flight_{p.stem}"), max(1, args.repeat - 1))
+        u_ratios.append(t_imp / t_ref)
+        name = path.name if path != bigu else f"synthetic {args.scale}x px4_vtol_small"
+        print(f"{name:34s} {path.stat().st_size / 1e6:6.2f} {t_ref:9.4f} {t_imp:9.4f} {t_imp / t_ref:5.2f}x "
+              f"{t_full:12.4f} {t_full / t_ref:5.2f}x")
+    print(f"ULog ratio max {max(u_ratios):.2f}x (target <= 1.5x: {'MET' if max(u_ratios) <= 1.5 else 'MISSED'}; "
+          f"large file {u_ratios[-1]:.2f}x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
