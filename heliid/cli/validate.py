@@ -58,6 +58,7 @@ def validate(model_path, controller, baselines, scenario, duration, seed, monte_
     """Validate a controller (and baselines) on the model and the nonlinear helicopter."""
     from heliid.validate import validate as run
     from heliid.validate import write_report
+    from heliid.validate.flight import main_hover_phase
 
     if use_dask and use_pool:
         raise HeliidError("choose one of --dask and --processes", where="options")
@@ -90,16 +91,16 @@ def validate(model_path, controller, baselines, scenario, duration, seed, monte_
         lf = res.get("linear_flown", {}).get(n)
         fgm = min((r["gm_db"] for r in lf["loops"]), default=None) if lf else None
         fpm = min((r["pm_deg"] for r in lf["loops"]), default=None) if lf else None
-        hov = [p for p in fl.get("phases", []) if p.get("kind") in ("hover", "flight") and p.get("flown")]
-        main = max(hov, key=lambda p: p["t_end"] - p["t_start"]) if hov else {}
+        main = main_hover_phase(fl.get("phases", [])) or {}
         status = "completed" if not fl.get("failure") else f"FAILED {fl['failure']['time']:.1f} s"
-        rows.append([n, "-" if not la else ("yes" if la["stable"] else "NO"), _f(gm), _f(pm), _f(fgm), _f(fpm),
-                     "-" if not rb else _f(rb["share_stable"], 4), status, _f(main.get("pos_h_rms_cm")),
-                     _f(main.get("pos_h_max_cm")), _f(main.get("phi_err_rms_deg")), _f(main.get("theta_err_rms_deg"))])
+        design = "-" if not la else ("UNSTABLE" if not la["stable"] else f"{_f(gm)} / {_f(pm)}")
+        rows.append([n, design, "-" if not lf else f"{_f(fgm)} / {_f(fpm)}",
+                     "-" if not rb else _f(rb["share_stable"], 4), status,
+                     f"{_f(main.get('pos_h_rms_cm'))} / {_f(main.get('pos_h_max_cm'))}",
+                     f"{_f(main.get('phi_err_rms_deg'))} / {_f(main.get('theta_err_rms_deg'))}"])
     print_table(f"validation: {res['meta']['scenario']}, {res['meta']['duration_s']:g} s, seed {seed}",
-                ["controller", "stable", "min GM dB", "min PM deg", "flown GM dB", "flown PM deg", "share stable",
-                 "flight", "pos rms cm",
-                 "pos max cm", "phi rms deg", "theta rms deg"], rows)
+                ["controller", "GM dB / PM deg", "as flown", "share stable", "flight", "hover pos cm rms / max",
+                 "phi / theta err deg rms"], rows)
     if report:
         html_path, md_path = write_report(out_dir)
         console.print(f"wrote {out_dir} and {html_path}")
