@@ -174,7 +174,8 @@ def run_demo(out_dir: str | os.PathLike = "heliid-demo", quick: bool = False, se
                           "k_lon": params.k_lon}
 
     # ... E' from the gust-injection test (held-out gust flight for the prediction check)
-    gres = identify_gust(model, [flights["gust-test"]], holdout=flights["gust-holdout"])
+    # which E' entries exist is structure, taken from the prior physical model (its df/dV_wind pattern)
+    gres = identify_gust(model, [flights["gust-test"]], holdout=flights["gust-holdout"], E_physical=prior_lin.E)
     model = gres.apply(model)
     res.gust = {"chosen": gres.chosen, "notes": list(gres.notes)}
     for method, fit in gres.fits.items():
