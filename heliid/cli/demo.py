@@ -60,11 +60,44 @@ def _print_summary(res) -> None:
     s = res.synthesis
     if s:
         console.print("H-infinity: " + ", ".join(f"{k} = {_fmt(val, 6)}" for k, val in s.items()))
-    summary = res.validation.get("summary") if isinstance(res.validation, dict) else None
-    if summary:
-        console.print(summary if isinstance(summary, str) else str(summary))
+    _print_validation(res.validation)
     console.print(f"report: {res.paths.get('report_html')} (Markdown: {res.paths.get('report_md')})")
     console.print("stage times: " + ", ".join(f"{k} {t:.1f} s" for k, t in res.timings_s.items()))
+
+
+def _worst(checks: list[dict[str, Any]], name: str) -> float | None:
+    vals = [c["value"] for c in checks if c["name"] == name and isinstance(c.get("value"), (int, float))]
+    return min(vals) if vals else None
+
+
+def _print_validation(val: dict[str, Any]) -> None:
+    """Linear margins, robustness and paper-scenario metrics: one column per controller."""
+    metrics: list[tuple[str, Any]] = [
+        ("flight", lambda f, lin, rob, ph: "completed" if not f.get("failed")
+         else f"FAILED at {f['failure']['time']:.1f} s ({f['failure']['cause']})"),
+        ("gain margin, worst loop [dB]", lambda f, lin, rob, ph: _worst(lin.get("checks", []), "gain_margin_db")),
+        ("phase margin, worst loop [deg]", lambda f, lin, rob, ph: _worst(lin.get("checks", []), "phase_margin_deg")),
+        ("share stable over identified covariance", lambda f, lin, rob, ph: rob.get("share_stable")),
+        ("hover position rms [cm]", lambda f, lin, rob, ph: ph["hover"].get("pos_h_rms_cm")),
+        ("hover position max [cm]", lambda f, lin, rob, ph: ph["hover"].get("pos_h_max_cm")),
+        ("roll error rms, whole flight [deg]", lambda f, lin, rob, ph: ph["whole"].get("phi_err_rms_deg")),
+        ("pitch error rms, whole flight [deg]", lambda f, lin, rob, ph: ph["whole"].get("theta_err_rms_deg")),
+        ("prescribed bounds held", lambda f, lin, rob, ph: ph["whole"].get("bounds_held")),
+        ("touchdown speed [m/s]", lambda f, lin, rob, ph: ph["landing"].get("touchdown_speed_m_s")),
+    ]
+    names = list(val.get("flights", {}))
+    if not names:
+        return
+    cols = []
+    for name in names:
+        f = val["flights"][name]
+        phases = {p["phase"]: p for p in f.get("phases", [])}
+        ph = {"hover": phases.get("hover_2") or phases.get("hover") or {}, "whole": phases.get("whole", {}),
+              "landing": phases.get("landing", {})}
+        cols.append((f, val.get("linear", {}).get(name, {}), val.get("robustness", {}).get(name, {}), ph))
+    rows = [[label] + [_fmt(fn(*c), 3) for c in cols] for label, fn in metrics]
+    print_table("paper scenario (take-off, 0.65 m hover in the 3 m/s fan gust, turn, landing) and margins",
+                ["", *names], rows)
 
 
 @click.command()
