@@ -75,8 +75,8 @@ def _print_validation(val: dict[str, Any]) -> None:
     metrics: list[tuple[str, Any]] = [
         ("flight", lambda f, lin, rob, ph: "completed" if not f.get("failed")
          else f"FAILED at {f['failure']['time']:.1f} s ({f['failure']['cause']})"),
-        ("gain margin, worst loop [dB]", lambda f, lin, rob, ph: _worst(lin.get("checks", []), "gain_margin_db")),
-        ("phase margin, worst loop [deg]", lambda f, lin, rob, ph: _worst(lin.get("checks", []), "phase_margin_deg")),
+        ("gain margin, worst loop as flown [dB]", lambda f, lin, rob, ph: _worst(lin.get("checks", []), "gain_margin_db")),
+        ("phase margin, worst loop as flown [deg]", lambda f, lin, rob, ph: _worst(lin.get("checks", []), "phase_margin_deg")),
         ("share stable over identified covariance", lambda f, lin, rob, ph: rob.get("share_stable")),
         ("hover position rms [cm]", lambda f, lin, rob, ph: ph["hover"].get("pos_h_rms_cm")),
         ("hover position max [cm]", lambda f, lin, rob, ph: ph["hover"].get("pos_h_max_cm")),
@@ -94,7 +94,10 @@ def _print_validation(val: dict[str, Any]) -> None:
         phases = {p["phase"]: p for p in f.get("phases", [])}
         ph = {"hover": phases.get("hover_2") or phases.get("hover") or {}, "whole": phases.get("whole", {}),
               "landing": phases.get("landing", {})}
-        cols.append((f, val.get("linear", {}).get(name, {}), val.get("robustness", {}).get(name, {}), ph))
+        # the discrete controller as flown (observer, 200 Hz) where validation analysed it, else the design loop
+        lin = val.get("linear_flown", {}).get(name) or val.get("linear", {}).get(name, {})
+        rob = val.get("robustness_flown", {}).get(name) or val.get("robustness", {}).get(name, {})
+        cols.append((f, lin, rob, ph))
     rows = [[label] + [_fmt(fn(*c), 3) for c in cols] for label, fn in metrics]
     print_table("paper scenario (take-off, 0.65 m hover in the 3 m/s fan gust, turn, landing) and margins",
                 ["", *names], rows)
