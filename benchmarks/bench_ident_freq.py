@@ -3,9 +3,17 @@
 Run: ``python benchmarks/bench_ident_freq.py`` (prints every figure; nothing is asserted).
 
 Accuracy (issue 4): simulator flights of all four axes (Tischler sweeps, BaselineStabilizer engaged, the
-simulator's default sensor noise, light Dryden turbulence), paper9 identified with a *perturbed* physical
-prior (k_beta, Lock number, k_lat, k_lon off by 10-40 %). Truth = ``linearize(params, trim).reduce("paper9")``
-of the simulated helicopter; FRF truth = the full 23-state linearization (servos included).
+simulator's default sensor noise, light Dryden turbulence), ``paper9`` and ``hover`` identified with a
+*perturbed* physical prior (k_beta, Lock number, k_lat, k_lon off by 10-40 %).
+
+What "truth" means here: the entries of the FULL 23-state ``linearize(params, trim)`` of the simulated
+helicopter at the parameters' positions in the structure (``paper9(linear=lin)``: e.g. L_b = A[p, b_s],
+B_lat = A[b_s, servo_lat] (the lateral servo is a known unit-DC-gain actuator in series), N_r = A[r, r] (bare
+yaw damping), N_servo = A[r, servo_ped] (the tail servo is a hidden known-dynamics state inside the gyro
+loop), N_col = A[r, servo_col]). These are *not* the residualized ``reduce("paper9")`` entries: reduce folds
+the tail servo into equivalent yaw derivatives. Delays (tau_*) have no linearize() truth.
+FRF truth = the full 23-state linearization (servos, gyro loop, translation, heave); the structure's own
+floor (its truth-parameter response vs the full model) is printed beside the identified model's error.
 Speed: FRFs (5 windows, 4 inputs x 9 outputs, 20 min at 200 Hz) and the 9-state fit with CR statistics,
 each against a straightforward scipy.signal.csd + scipy.optimize.least_squares baseline run here.
 """
@@ -53,34 +61,41 @@ def simulator_flights():
     return params, flights, lin
 
 
-def accuracy():
-    from heliid.model import linearize, trim
+def _full_response(lin, outputs, w):
+    A, B = lin.A, lin.B
+    C = np.zeros((len(outputs), A.shape[0]))
+    for j, o in enumerate(outputs):
+        C[j, lin.states.index(o)] = 1.0
+    X = np.linalg.solve(1j * w[:, None, None] * np.eye(A.shape[0])[None] - A[None],
+                        np.broadcast_to(B, (len(w),) + B.shape).astype(complex))
+    return C[None] @ X
 
-    print("== accuracy: paper9 from simulator sweeps (stabilizer on, sensor noise, light turbulence)")
-    t0 = time.perf_counter()
-    params, flights, lin = simulator_flights()
-    print(f"  simulated 2 flights in {time.perf_counter() - t0:.1f} s")
-    r9 = lin.reduce("paper9")
-    truth_s = paper9(linear=r9, params=params)
+
+def accuracy_one(name, params, flights, lin, prior, prior_lin):
+    from heliid.ident.structures import get_structure
+
+    truth_s = get_structure(name, linear=lin, params=params)
     truth = {q.name: q.value for q in truth_s.params}
-    prior = params.replace(k_beta=params.k_beta * 1.4, lock_number=params.lock_number * 1.25,
-                           k_lat=params.k_lat * 0.85, k_lon=params.k_lon * 1.1)
-    prior_lin = linearize(prior, trim(prior, height=5.0)).reduce("paper9")
     t0 = time.perf_counter()
-    res = identify_freq(flights, "paper9", params=prior, linear=prior_lin, truth=truth)
-    print(f"  identify_freq: {time.perf_counter() - t0:.1f} s, J_ave = {res.fit.J_ave:.1f} (target <= 50)")
+    res = identify_freq(flights, name, params=prior, linear=prior_lin, truth=truth)
+    print(f"-- {name}: identify_freq {time.perf_counter() - t0:.1f} s, J_ave = {res.fit.J_ave:.1f} (target <= 50)")
     for k, v in res.fit.cost.items():
         print(f"    J {k:16s} {v:7.1f}")
+    unseen = res.model.extra["provenance"]["settings"].get("fixed_unseen")
+    if unseen:
+        print(f"  kept at prior (no fitted pair responds): {', '.join(unseen)}")
     print("  parameter      value       truth    err %    CR %    I %   |err|/CR")
-    n_in2, n_tot, n_cr10, n_cr10_ok = 0, 0, 0, 0
+    n_in2, n_tot, n_cr10, n_cr10_ok, misses = 0, 0, 0, 0, []
     for row in res.model.parameters:
         if not row["free"] or row["name"].startswith("tau_"):
             continue
         v, tv, cr = row["value"], row["truth"], row["cr"]
-        err = 100 * (v - tv) / abs(tv)
+        err = 100 * (v - tv) / abs(tv) if tv else float("inf")
         ratio = abs(v - tv) / cr if cr else np.inf
         n_tot += 1
         n_in2 += ratio <= 2
+        if ratio > 2:
+            misses.append(row["name"])
         if row["cr_percent"] < 10:
             n_cr10 += 1
             n_cr10_ok += abs(err) <= 5
@@ -89,21 +104,18 @@ def accuracy():
     for row in res.model.parameters:
         if row["name"].startswith("tau_") and row["free"]:
             print(f"  {row['name']:9s} {row['value']:.4f} s (equivalent delay; no linearize() truth)")
+    dropped = [(e["dropped"], e["reason"]) for e in res.log if e.get("dropped")]
+    print("  reduction: " + "; ".join(f"{d} ({r})" for d, r in dropped))
     print(f"  CR < 10 % and within 5 % of truth: {n_cr10_ok}/{n_cr10} (target: all)")
-    print(f"  truth within 2 CR: {n_in2}/{n_tot} = {100 * n_in2 / max(n_tot, 1):.0f} % (target >= 90 %)")
-    # FRF match against the full linearization (servos, gyro loop, translation): |dB| and |deg| where coh >= 0.8
-    sys_full = lin
+    print(f"  truth within 2 CR: {n_in2}/{n_tot} = {100 * n_in2 / max(n_tot, 1):.0f} % (target >= 90 %)"
+          + (f"; misses {', '.join(misses)}" if misses else ""))
     w = res.frf.freq_rad_s
     T_id = res.fit.response(w)
-    outs = res.frf.outputs
-    Af, Bf = sys_full.A, sys_full.B
-    Cf = np.zeros((len(outs), Af.shape[0]))
-    for j, o in enumerate(outs):
-        Cf[j, sys_full.states.index(o)] = 1.0
-    X = np.linalg.solve(1j * w[:, None, None] * np.eye(Af.shape[0])[None] - Af[None],
-                        np.broadcast_to(Bf, (len(w),) + Bf.shape).astype(complex))
-    T_true = Cf[None] @ X
-    print("  FRF match, identified vs full linearization, where coherence >= 0.8:")
+    T_true = _full_response(lin, res.frf.outputs, w)
+    rows = [truth_s.outputs.index(o) for o in res.frf.outputs]
+    T_floor = truth_s.with_values({q.name: 0.0 for q in truth_s.params if q.delay_of}).frequency_response(
+        w, outputs=rows)
+    print("  FRF match vs the full linearization where coherence >= 0.8 (identified | structure at truth):")
     worst_db, worst_deg = 0.0, 0.0
     for p in res.fit.pairs:
         j, i = res.frf.index(p.output, p.input)
@@ -111,17 +123,37 @@ def accuracy():
         if not np.any(m):
             continue
         L = np.log(T_id[m, j, i] / T_true[m, j, i])
+        Lf = np.log(T_floor[m, j, i] / T_true[m, j, i])
         ddb, ddeg = float(np.max(np.abs(L.real)) * 8.686), float(np.max(np.abs(np.degrees(L.imag))))
         worst_db, worst_deg = max(worst_db, ddb), max(worst_deg, ddeg)
-        print(f"    {p.name:16s} max |dB| {ddb:5.2f}  max |deg| {ddeg:6.2f}")
+        fdb, fdeg = np.max(np.abs(Lf.real)) * 8.686, np.max(np.abs(np.degrees(Lf.imag)))
+        print(f"    {p.name:16s} max |dB| {ddb:5.2f}  max |deg| {ddeg:6.2f}   | floor {fdb:5.2f} dB {fdeg:6.2f} deg"
+              f"   ({m.sum()} points, {w[m][0]:.2f}-{w[m][-1]:.1f} rad/s)")
     print(f"  worst: {worst_db:.2f} dB, {worst_deg:.2f} deg (target <= 1 dB, <= 5 deg)")
     print("  physical parameters (identified, 1 sigma) vs simulated helicopter:")
     phys_truth = {"k_beta_from_L_b": params.k_beta, "k_beta_from_M_a": params.k_beta,
                   "lock_number": params.lock_number, "k_lat": params.k_lat, "k_lon": params.k_lon,
-                  "gyro_Ka": params.gyro_Ka, "gyro_kp_over_ki": params.gyro_kp / params.gyro_ki}
+                  "gyro_Ka": params.gyro_Ka, "gyro_kp_over_ki": params.gyro_kp / params.gyro_ki,
+                  "tau_mr": 1.0 / truth["inv_tau"]}
     for k, v in res.physical.items():
         print(f"    {k:16s} {v['value']:10.4g} +- {v['sigma']:8.3g}   truth {phys_truth.get(k, float('nan')):10.4g}")
     return res
+
+
+def accuracy():
+    from heliid.model import linearize, trim
+
+    print("== accuracy: simulator sweeps (stabilizer on, sensor noise, light turbulence)")
+    t0 = time.perf_counter()
+    params, flights, lin = simulator_flights()
+    print(f"  simulated 2 flights in {time.perf_counter() - t0:.1f} s")
+    prior = params.replace(k_beta=params.k_beta * 1.4, lock_number=params.lock_number * 1.25,
+                           k_lat=params.k_lat * 0.85, k_lon=params.k_lon * 1.1)
+    prior_lin = linearize(prior, trim(prior, height=5.0))
+    out = {}
+    for name in ("paper9", "hover"):
+        out[name] = accuracy_one(name, params, flights, lin, prior, prior_lin)
+    return out
 
 
 def _speed_data(minutes=20.0, fs=200.0, seed=0):

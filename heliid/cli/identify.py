@@ -106,6 +106,9 @@ def identify(flights, method, structure, out, segments, pairs, free, params_file
     if res.physical:
         print_table("physical parameters", ["name", "value", "1-sigma", "unit"],
                     [[k, f"{v['value']:.5g}", f"{v['sigma']:.3g}", v["unit"]] for k, v in res.physical.items()])
+    unseen = res.model.extra["provenance"]["settings"].get("fixed_unseen") or []
+    if unseen:
+        console.print(f"kept at prior values (no fitted pair responds to them): {', '.join(unseen)}")
     dropped = [e for e in res.log if e.get("dropped")]
     for e in dropped:
         console.print(f"reduction step {e['step']}: dropped {e['dropped']} ({e['reason']}), J_ave {e['J_ave']:.1f}")

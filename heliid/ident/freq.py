@@ -29,12 +29,16 @@ from heliid.ident.stats import FitStats, fit_statistics, reduce_structure
 from heliid.ident.structures import Structure, get_structure
 
 __all__ = ["FreqIdentResult", "identify_freq", "find_sweeps", "sweep_records", "build_model",
-           "physical_parameters", "DEFAULT_FIT_OUTPUTS"]
+           "physical_parameters", "DEFAULT_FIT_OUTPUTS", "DEFAULT_EXCLUDED_PAIRS"]
 
 #: outputs whose FRFs are fitted by default. Attitudes and velocities are integrals of the rates and
 #: accelerations; their low-frequency FRF points suffer window leakage (docs/identification-freq.md).
 DEFAULT_FIT_OUTPUTS = {"paper9": ["p", "q", "r"], "hover": ["p", "q", "r", "u", "v", "w"]}
 INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
+#: pairs not fitted by default although coherent: paper9 has no heave state, and collective reaches the
+#: rates mostly through w (torque and tail-rotor changes with inflow); fitting r/delta_col with paper9 drives
+#: the yaw derivatives to nonsense (docs/identification-freq.md). ``hover`` has w and fits them.
+DEFAULT_EXCLUDED_PAIRS = {"paper9": ["p/delta_col", "q/delta_col", "r/delta_col"]}
 
 
 @dataclass
@@ -198,7 +202,9 @@ def physical_parameters(structure: Structure, stats: FitStats, params=None) -> d
             maps["k_lat"] = (lambda v: v["B_lat"] / v["inv_tau"], "rad/rad")
         if "A_lon" in vals:
             maps["k_lon"] = (lambda v: v["A_lon"] / v["inv_tau"], "rad/rad")
-    if "K_a" in vals:
+    if "K_a" in vals and structure.hidden:  # K_a is the gyro setting itself (tail servo in the structure)
+        maps["gyro_Ka"] = (lambda v: v["K_a"], "(rad/s)/rad")
+    elif "K_a" in vals:
         maps["gyro_Ka"] = (lambda v: v["K_a"] / c_yaw, "(rad/s)/rad")
         if "N_ped" in vals and "N_yi" in vals:
             maps["gyro_kp_over_ki"] = (lambda v: v["N_ped"] / (v["K_a"] * v["N_yi"]), "s")
@@ -224,7 +230,8 @@ def build_model(fit: StateSpaceFit, stats: FitStats, trim: dict | None = None, p
                 ) -> IdentifiedModel:
     """IdentifiedModel (MODEL.json) from a state-space fit and its statistics."""
     s = fit.structure
-    A, B, C, D = s.state_space()
+    A, B, C, D = s.export_state_space()  # hidden known servo states residualized (as LinearModel.reduce)
+    states = s.export_states()
     idx = {n: k for k, n in enumerate(stats.names)}
     params = []
     for q in s.params:
@@ -256,22 +263,23 @@ def build_model(fit: StateSpaceFit, stats: FitStats, trim: dict | None = None, p
         "physical_parameters": physical or {},
         "structure_definition": {
             "name": s.name, "states": s.states, "inputs": s.inputs, "outputs": s.outputs,
+            "hidden_states": list(s.hidden), "series_actuators": {k: list(v) for k, v in s.actuators.items()},
             "base": {k: v for k, v in s.base.items()},
             "params": [{"name": q.name, "value": q.value, "entries": [list(e) for e in q.entries], "free": q.free,
                         "lower": q.lower if np.isfinite(q.lower) else None,
                         "upper": q.upper if np.isfinite(q.upper) else None, "delay_of": q.delay_of}
                        for q in s.params]},
-        "named_matrices": {"A": {"rows": s.states, "cols": s.states}, "B": {"rows": s.states, "cols": s.inputs},
-                           "C": {"rows": s.outputs, "cols": s.states}, "D": {"rows": s.outputs, "cols": s.inputs}},
+        "named_matrices": {"A": {"rows": states, "cols": states}, "B": {"rows": states, "cols": s.inputs},
+                           "C": {"rows": s.outputs, "cols": states}, "D": {"rows": s.outputs, "cols": s.inputs}},
         "provenance": provenance or {},
     }
     free = list(stats.names)
     cov = {"names": free, "matrix": np.where(np.isfinite(stats.covariance), stats.covariance, 0.0)}
     return IdentifiedModel(
-        A=A, B=B, C=C, D=D, states=list(s.states), inputs=list(s.inputs), outputs=list(s.outputs),
+        A=A, B=B, C=C, D=D, states=list(states), inputs=list(s.inputs), outputs=list(s.outputs),
         structure=s.name, source="identified",
         input_delay_s={u: float(t) for u, t in zip(s.inputs, s.delays())},
-        parameters=params, parameter_map=s.parameter_map() if s.is_standard() else [],
+        parameters=params, parameter_map=s.export_parameter_map() if s.is_standard() else [],
         covariance=cov, trim=trim or {}, extra=extra)
 
 
@@ -285,6 +293,23 @@ def _trim_of(records, states, inputs) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------------------------- pipeline
+def _fix_unseen(s: Structure, frf: FRF, pairs) -> tuple[Structure, list[str]]:
+    """Fix (at their prior values) free parameters that no fitted pair's model response depends on, e.g.
+    the collective's derivatives and delay when no collective pair is fitted."""
+    from heliid.ident.fit import _Problem
+
+    prob = _Problem(s, frf, pairs)
+    x0 = s.free_vector()
+    f0 = prob(x0)
+    unseen = []
+    for k, name in enumerate(s.free_names):
+        x = x0.copy()
+        x[k] += 1e-3 * max(abs(x0[k]), 1e-2)
+        if np.array_equal(prob(x), f0):
+            unseen.append(name)
+    return (s.fix(unseen) if unseen else s), unseen
+
+
 def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequence | None = None,
                   pairs: Sequence | None = None, free: Sequence[str] | None = None,
                   progress: Callable[[float], None] | None = None, *, outputs: Sequence[str] | None = None,
@@ -318,6 +343,10 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
                            n_freq=n_freq, progress=lambda f: prog(0.02 + 0.18 * f))
     prog(0.2)
     fit_pairs = select_pairs(frf, pairs)
+    if pairs is None:
+        excluded = set(DEFAULT_EXCLUDED_PAIRS.get(s.name, []))
+        fit_pairs = [p for p in fit_pairs if p.name not in excluded] or fit_pairs
+    s, unseen = _fix_unseen(s, frf, fit_pairs)
     fit = fit_statespace(frf, s, fit_pairs, progress=lambda f: prog(0.2 + 0.3 * f))
     if reduce:
         fit, stats, log = reduce_structure(fit, progress=lambda f: prog(0.5 + 0.45 * f))
@@ -331,6 +360,7 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
             "segments": desc, "settings": {"structure": s.name, "fit_outputs": list(outputs),
                                            "pairs": [p.name for p in fit_pairs], "w_min_rad_s": w_min_rad_s,
                                            "w_max_rad_s": w_max_rad_s, "n_freq": n_freq, "reduce": reduce,
+                                           "fixed_unseen": unseen,
                                            "windows_s": frf.meta.get("windows_s")}}
     for d in desc:
         if Path(d["flight"]).is_dir():

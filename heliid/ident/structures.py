@@ -78,6 +78,9 @@ class Structure:
     #: known actuator (servo) dynamics in series with each input, not identified: {input: (wn_rad_s,
     #: zeta, order)}; used by frequency_response (the frequency-domain fit), not by matrices()
     actuators: dict[str, tuple[float, float, int]] = field(default_factory=dict)
+    #: hidden known-dynamics states (e.g. the tail servo inside the yaw-gyro loop) that the exported model
+    #: (MODEL.json, :meth:`export_state_space`) residualizes, as heliid.model's ``reduce`` does with servos
+    hidden: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         n, m, p = len(self.states), len(self.inputs), len(self.outputs)
@@ -214,6 +217,46 @@ class Structure:
         B = np.linalg.solve(M, G)
         return A, B, H0 + H1 @ A, H1 @ B
 
+    def export_states(self) -> list[str]:
+        return [x for x in self.states if x not in self.hidden]
+
+    def export_state_space(self, values=None) -> tuple[np.ndarray, ...]:
+        """(A, B, C, D) with the hidden states residualized (singular perturbation: x_h' = 0), so the
+        hidden servo's dynamics leave the model and its DC gain stays, as in ``LinearModel.reduce``."""
+        A, B, C, D = self.state_space(values)
+        if not self.hidden:
+            return A, B, C, D
+        f = [self.states.index(x) for x in self.hidden]
+        k = [i for i in range(len(self.states)) if i not in f]
+        X = np.linalg.solve(A[np.ix_(f, f)], np.hstack([A[np.ix_(f, k)], B[f]]))  # A_ff^-1 [A_fs, B_f]
+        Ar = A[np.ix_(k, k)] - A[np.ix_(k, f)] @ X[:, :len(k)]
+        Br = B[k] - A[np.ix_(k, f)] @ X[:, len(k):]
+        Cr = C[:, k] - C[:, f] @ X[:, :len(k)]
+        Dr = D - C[:, f] @ X[:, len(k):]
+        return Ar, Br, Cr, Dr
+
+    def export_parameter_map(self, values=None) -> list[dict[str, Any]]:
+        """parameter_map of the exported model (hidden states residualized), from unit changes of each
+        parameter. Exact while no parameter sits in a hidden state's row (as shipped: those rows are known
+        servo dynamics); otherwise the local derivative (central difference) at ``values``."""
+        if not self.hidden:
+            return self.parameter_map()
+        v0 = self._full(values)
+        out = []
+        for i, q in enumerate(self.params):
+            if q.delay_of is not None or not q.entries:
+                continue
+            h = max(1e-6 * abs(v0[i]), 1e-6)
+            vp, vm = v0.copy(), v0.copy()
+            vp[i] += h
+            vm[i] -= h
+            for name, Xp, Xm in zip("ABC", self.export_state_space(vp)[:3], self.export_state_space(vm)[:3]):
+                dX = (Xp - Xm) / (2 * h)
+                for r, c in zip(*np.nonzero(np.abs(dX) > 1e-9 * max(1.0, float(np.abs(dX).max())))):
+                    out.append({"parameter": q.name, "matrix": name, "row": int(r), "col": int(c),
+                                "scale": float(dX[r, c])})
+        return out
+
     def frequency_response(self, w: np.ndarray, values=None, outputs: Sequence[int] | None = None) -> np.ndarray:
         """Complex response [freq, output, input] including input delays; batched solve over frequency."""
         M, F, G, H0, H1 = self.matrices(values)
@@ -300,7 +343,12 @@ def _physical_defaults(params) -> dict[str, float]:
 
 
 def _from_linear(linear, states, inputs) -> dict[tuple[str, str, str], float]:
-    """Entries of a heliid.model LinearModel (A, B with state/input names) keyed by (matrix, row, col)."""
+    """Entries of a heliid.model LinearModel (A, B with state/input names) keyed by (matrix, row, col).
+
+    A full linearization (with ``servo_*`` states) feeds each input through its servo: for an input whose
+    servo is not a state of the structure (a known series actuator, unit DC gain), the structure's input
+    column is the full model's servo column ``A[:, servo_x]``.
+    """
     A, B = np.asarray(linear.A), np.asarray(linear.B)
     sn = list(getattr(linear, "states", None) or linear.state_names)
     un = list(getattr(linear, "inputs", None) or linear.input_names)
@@ -312,8 +360,13 @@ def _from_linear(linear, states, inputs) -> dict[tuple[str, str, str], float]:
             if c in sn:
                 out[("F", r, c)] = float(A[sn.index(r), sn.index(c)])
         for c in inputs:
-            if c in un:
-                out[("G", r, c)] = float(B[sn.index(r), un.index(c)])
+            if c not in un:
+                continue
+            servo = "servo_" + c.removeprefix("delta_")
+            v = float(B[sn.index(r), un.index(c)])
+            if servo in sn and servo not in states:
+                v += float(A[sn.index(r), sn.index(servo)])
+            out[("G", r, c)] = v
     return out
 
 
@@ -337,9 +390,16 @@ def _actuators(params, inputs, actuators):
 
 
 def _build(name, states, inputs, outputs, spec, fixed, start, linear, free, description, delays=True,
-           tau_max=0.2):
-    """spec: [(param, matrix, row, col, default_free, removable, unit, description)]."""
+           tau_max=0.2, ties=None, skip=None):
+    """spec: [(param, matrix, row, col, default_free, removable, unit, description)].
+
+    ties : {param: ((matrix, row, col, scale), ...)} for parameters on several entries (default TIES).
+    skip : predicate on (matrix, row, col): entries *not* taken from ``linear`` (closed forms instead).
+    """
+    ties = TIES if ties is None else ties
     lin = _from_linear(linear, states, inputs) if linear is not None else {}
+    if skip is not None:
+        lin = {k: v for k, v in lin.items() if not skip(k)}
     n, m = len(states), len(inputs)
     F = np.zeros((n, n))
     G = np.zeros((n, m))
@@ -347,7 +407,7 @@ def _build(name, states, inputs, outputs, spec, fixed, start, linear, free, desc
     for j, o in enumerate(outputs):
         if o in states:
             H0[j, states.index(o)] = 1.0
-    entries_of = {q[0]: TIES.get(q[0], ((q[1], q[2], q[3], 1.0),)) for q in spec}
+    entries_of = {q[0]: ties.get(q[0], ((q[1], q[2], q[3], 1.0),)) for q in spec}
     covered = {(e[0], e[1], e[2]) for ents in entries_of.values() for e in ents}
     for (mat, r, c), v in fixed.items():
         X = F if mat == "F" else G
@@ -362,7 +422,7 @@ def _build(name, states, inputs, outputs, spec, fixed, start, linear, free, desc
         ents = entries_of[pname]
         key = tuple(ents[0][:3])
         v = lin[key] / ents[0][3] if key in lin else start.get(pname, 0.0)
-        lower = 0.0 if pname in TIES else -math.inf
+        lower = 0.0 if pname == "inv_tau" else -math.inf
         params.append(Param(pname, float(v), ents, lower=lower, free=dfree, removable=removable, unit=unit,
                             description=desc))
     if delays:
@@ -374,6 +434,79 @@ def _build(name, states, inputs, outputs, spec, fixed, start, linear, free, desc
     return s.with_free(free) if free is not None else s
 
 
+def _servo_params(params) -> tuple[float, float, int]:
+    if params is None:
+        try:
+            from heliid.model import HelicopterParams
+
+            params = HelicopterParams.paper()
+        except Exception:  # pragma: no cover - model stage absent
+            return 38.0, 0.5, 2
+    return float(params.servo_wn), float(params.servo_zeta), int(getattr(params, "servo_order", 2))
+
+
+def _gyro_params(params, linear) -> tuple[float, float, float]:
+    """(k_p, k_i, K_a) of the yaw gyro (eq. 17): from the full linear model where given, else params."""
+    d = {"gyro_kp": 0.08, "gyro_ki": 0.25, "gyro_Ka": 2.0}
+    if params is None:
+        try:
+            from heliid.model import HelicopterParams
+
+            params = HelicopterParams.paper()
+        except Exception:  # pragma: no cover
+            params = None
+    kp, ki, Ka = (float(getattr(params, k, v)) if params is not None else v for k, v in d.items())
+    return kp, ki, Ka
+
+
+def _yaw_servo_loop(params, linear, order_hint=None):
+    """The tail servo inside the yaw-gyro loop (eq. 17) as hidden known-dynamics states.
+
+    gyro: yaw_int' = k_i (K_a delta_ped - r), command c = k_p (K_a delta_ped - r) + yaw_int;
+    tail servo (servo_wn, servo_zeta; known, not identified): servo_ped'' = wn^2 (c - servo_ped) - 2 zeta wn
+    servo_ped'; the tail rotor's moment is N_servo * servo_ped. Returns (hidden states, fixed entries,
+    spec rows, ties, rows not to take from a reduced linear model).
+    """
+    wn, zeta, order = _servo_params(params)
+    kp, ki, Ka = _gyro_params(params, linear)
+    hidden = ["servo_ped", "servo_ped_rate"] if order == 2 else ["servo_ped"]
+    full = linear is not None and "servo_ped" in list(getattr(linear, "states", []))
+    if full:  # the gyro gains as the simulated helicopter has them
+        sn, A = list(linear.states), np.asarray(linear.A)
+        ki = -float(A[sn.index("yaw_int"), sn.index("r")])
+        cmd_row = "servo_ped_rate" if order == 2 else "servo_ped"
+        gain = wn**2 if order == 2 else wn
+        kp = -float(A[sn.index(cmd_row), sn.index("r")]) / gain
+    fixed = {("F", "yaw_int", "r"): -ki}
+    if order == 2:
+        fixed.update({("F", "servo_ped", "servo_ped_rate"): 1.0, ("F", "servo_ped_rate", "servo_ped"): -wn**2,
+                      ("F", "servo_ped_rate", "servo_ped_rate"): -2 * zeta * wn,
+                      ("F", "servo_ped_rate", "r"): -wn**2 * kp, ("F", "servo_ped_rate", "yaw_int"): wn**2})
+        ka_entries = (("G", "yaw_int", "delta_ped", ki), ("G", "servo_ped_rate", "delta_ped", wn**2 * kp))
+    else:
+        fixed.update({("F", "servo_ped", "servo_ped"): -wn, ("F", "servo_ped", "r"): -wn * kp,
+                      ("F", "servo_ped", "yaw_int"): wn})
+        ka_entries = (("G", "yaw_int", "delta_ped", ki), ("G", "servo_ped", "delta_ped", wn * kp))
+    spec = [
+        ("N_r", "F", "r", "r", True, False, "1/s", "bare-airframe yaw damping (tail rotor, fuselage), eq. 12"),
+        ("N_servo", "F", "r", "servo_ped", True, False, "1/s^2",
+         "yaw moment per tail-servo deflection (tail rotor control power), eqs. 12, 17"),
+        ("K_a", "G", "yaw_int", "delta_ped", False, False, "1/s",
+         "gyro command gain K_a (known gyro setting, eq. 17; free it to identify)"),
+        ("L_servo", "F", "p", "servo_ped", False, True, "1/s^2", "roll moment per tail-servo deflection, eq. 12"),
+    ]
+
+    def skip(key):  # a reduced (servo-residualized) linear model holds equivalent yaw entries: not these
+        if full:
+            return False
+        mat, row, col = key
+        if row in ("r", "yaw_int") or row in hidden:
+            return not (mat == "G" and col == "delta_col")
+        return row == "p" and col in ("r", "yaw_int", "delta_ped")
+
+    return hidden, fixed, spec, {"K_a": ka_entries}, skip, {"K_a": Ka, "N_r": -1.0}
+
+
 #: one parameter, several entries: 1/tau_mr on both flapping equations (eq. 13)
 TIES = {"inv_tau": (("F", "a_s", "a_s", -1.0), ("F", "b_s", "b_s", -1.0))}
 
@@ -381,12 +514,19 @@ INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
 
 
 def paper9(params=None, linear=None, free: Iterable[str] | None = None, outputs: Sequence[str] | None = None,
-           trim_attitude: tuple[float, float] = (0.0, 0.0), actuators=True) -> Structure:
+           trim_attitude: tuple[float, float] = (0.0, 0.0), actuators=True, yaw_servo: bool = True) -> Structure:
     """The paper's 9-state attitude model (eq. 19), flapping a_s, b_s hidden, yaw-gyro integrator state.
 
-    params : HelicopterParams for start values (default: the paper's); linear : a LinearModel with the
-    same state names (e.g. ``linearize(p, trim).reduce("paper9")``) whose entries override the start
-    values and fill every non-parameter entry (kinematics at the trim attitude, small couplings).
+    params : HelicopterParams for start values (default: the paper's); linear : a heliid.model LinearModel
+    whose entries override the start values and fill every non-parameter entry (kinematics at the trim
+    attitude, small couplings): the full ``linearize(p, trim)`` (preferred) or its ``reduce("paper9")``.
+
+    yaw_servo (default True): the tail servo sits inside the yaw-gyro loop (eq. 17 drives it), so it is
+    modelled as two hidden known-dynamics states ``servo_ped``, ``servo_ped_rate`` (servo_wn, servo_zeta),
+    with the gyro gains k_p, k_i, K_a known; identified yaw terms are the bare N_r and the tail control
+    power N_servo (CIFER practice: known actuator dynamics in the structure). The exported model
+    (:meth:`Structure.export_state_space`, MODEL.json) residualizes them back to the 9 states of eq. 19.
+    yaw_servo=False: the equivalent 9-state yaw fit (N_r, N_yi, N_ped, K_a free; servo in series).
     """
     states = ["phi", "theta", "p", "q", "a_s", "b_s", "r", "yaw_int", "psi"]
     outputs = list(outputs or ["phi", "theta", "p", "q", "r"])
@@ -398,7 +538,6 @@ def paper9(params=None, linear=None, free: Iterable[str] | None = None, outputs:
         ("F", "theta", "q"): math.cos(phi0), ("F", "theta", "r"): -math.sin(phi0),
         ("F", "psi", "q"): math.sin(phi0) / math.cos(th0), ("F", "psi", "r"): math.cos(phi0) / math.cos(th0),
         ("F", "a_s", "q"): -1.0, ("F", "b_s", "p"): -1.0,  # eq. 13
-        ("F", "yaw_int", "r"): -1.0,  # eq. 17: integrator of (K_a delta_ped - r)
     }
     spec = [
         ("L_b", "F", "p", "b_s", True, False, "1/s^2", "roll moment per lateral flapping (k_beta + T l_hg)/Jx, eq. 9"),
@@ -408,26 +547,48 @@ def paper9(params=None, linear=None, free: Iterable[str] | None = None, outputs:
         ("B_a", "F", "b_s", "a_s", True, True, "1/s", "flapping cross-coupling, eq. 16"),
         ("B_lat", "G", "b_s", "delta_lat", True, False, "1/s", "k_lat / tau_mr, eqs. 13, 15"),
         ("A_lon", "G", "a_s", "delta_lon", True, False, "1/s", "k_lon / tau_mr, eqs. 13, 15"),
-        ("N_r", "F", "r", "r", True, False, "1/s", "yaw damping with the gyro P loop, eq. 17"),
-        ("N_yi", "F", "r", "yaw_int", True, False, "1/s^2", "yaw moment per gyro integrator state, eq. 17"),
-        ("N_ped", "G", "r", "delta_ped", True, False, "1/s^2", "yaw control power through the gyro, eq. 17"),
-        ("K_a", "G", "yaw_int", "delta_ped", True, False, "1/s", "gyro command gain K_a, eq. 17"),
+    ]
+    tail = [
         ("N_col", "G", "r", "delta_col", True, True, "1/s^2", "yaw moment per collective (rotor torque), eq. 9"),
         ("L_col", "G", "p", "delta_col", False, True, "1/s^2", "roll moment per collective (tail rotor, hub)"),
-        ("L_yi", "F", "p", "yaw_int", False, True, "1/s^2", "roll moment from tail-rotor thrust, eq. 12"),
         ("L_r", "F", "p", "r", False, True, "1/s", "roll moment from tail-rotor thrust, eq. 12"),
-        ("L_ped", "G", "p", "delta_ped", False, True, "1/s^2", "roll moment from tail-rotor thrust, eq. 12"),
         ("L_a", "F", "p", "a_s", False, True, "1/s^2", "roll moment per longitudinal flapping"),
         ("M_b", "F", "q", "b_s", False, True, "1/s^2", "pitch moment per lateral flapping"),
     ]
+    ties, skip, hidden, inputs_in_series = None, None, [], INPUTS
+    if yaw_servo:
+        hidden, yfixed, yspec, yties, skip, ystart = _yaw_servo_loop(params, linear)
+        states += hidden
+        fixed.update(yfixed)
+        spec += yspec
+        ties = {**TIES, **yties}
+        d = {**d, **ystart, "N_servo": d["_N_d"]}
+        inputs_in_series = [u for u in INPUTS if u != "delta_ped"]
+    else:
+        fixed[("F", "yaw_int", "r")] = -1.0  # eq. 17: integrator of (K_a delta_ped - r)
+        spec += [
+            ("N_r", "F", "r", "r", True, False, "1/s", "yaw damping with the gyro P loop, eq. 17"),
+            ("N_yi", "F", "r", "yaw_int", True, False, "1/s^2", "yaw moment per gyro integrator state, eq. 17"),
+            ("N_ped", "G", "r", "delta_ped", True, False, "1/s^2", "yaw control power through the gyro, eq. 17"),
+            ("K_a", "G", "yaw_int", "delta_ped", True, False, "1/s", "gyro command gain K_a, eq. 17"),
+            ("L_yi", "F", "p", "yaw_int", False, True, "1/s^2", "roll moment from tail-rotor thrust, eq. 12"),
+            ("L_ped", "G", "p", "delta_ped", False, True, "1/s^2", "roll moment from tail-rotor thrust, eq. 12"),
+        ]
+    spec += tail
     s = _build("paper9", states, INPUTS, outputs, spec, fixed, d, linear, free,
-               "9-state attitude model of eq. 19 (flapping hidden, yaw gyro integrator state)")
-    return replace(s, actuators=_actuators(params, INPUTS, actuators))
+               "9-state attitude model of eq. 19 (flapping hidden, yaw gyro integrator state"
+               + (", tail servo inside the gyro loop as hidden known dynamics)" if yaw_servo else ")"),
+               ties=ties, skip=skip)
+    act = {k: v for k, v in _actuators(params, inputs_in_series, actuators).items() if k in inputs_in_series}
+    return replace(s, actuators=act, hidden=tuple(hidden))
 
 
 def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: Sequence[str] | None = None,
-          trim_attitude: tuple[float, float] = (0.0, 0.0), actuators=True) -> Structure:
-    """Hover model with u, v, w: Mettler-style coupled rotor-fuselage structure (12 states)."""
+          trim_attitude: tuple[float, float] = (0.0, 0.0), actuators=True, yaw_servo: bool = True) -> Structure:
+    """Hover model with u, v, w: Mettler-style coupled rotor-fuselage structure (12 states exported).
+
+    yaw_servo : as in :func:`paper9` (tail servo inside the gyro loop as hidden known dynamics).
+    """
     states = ["u", "v", "w", "phi", "theta", "psi", "p", "q", "r", "a_s", "b_s", "yaw_int"]
     outputs = list(outputs or ["u", "v", "w", "phi", "theta", "p", "q", "r"])
     d = _physical_defaults(params)
@@ -436,7 +597,7 @@ def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: 
     fixed = {
         ("F", "u", "theta"): -grav * math.cos(th0), ("F", "v", "phi"): grav * math.cos(phi0) * math.cos(th0),
         ("F", "phi", "p"): 1.0, ("F", "theta", "q"): math.cos(phi0), ("F", "psi", "r"): math.cos(phi0) / math.cos(th0),
-        ("F", "a_s", "q"): -1.0, ("F", "b_s", "p"): -1.0, ("F", "yaw_int", "r"): -1.0,
+        ("F", "a_s", "q"): -1.0, ("F", "b_s", "p"): -1.0,
     }
     spec = [
         ("X_u", "F", "u", "u", True, True, "1/s", "longitudinal drag"),
@@ -456,19 +617,34 @@ def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: 
         ("B_a", "F", "b_s", "a_s", True, True, "1/s", "flapping cross-coupling, eq. 16"),
         ("B_lat", "G", "b_s", "delta_lat", True, False, "1/s", "k_lat / tau_mr, eqs. 13, 15"),
         ("A_lon", "G", "a_s", "delta_lon", True, False, "1/s", "k_lon / tau_mr, eqs. 13, 15"),
-        ("N_r", "F", "r", "r", True, False, "1/s", "yaw damping with gyro P loop, eq. 17"),
-        ("N_yi", "F", "r", "yaw_int", True, False, "1/s^2", "gyro integrator, eq. 17"),
-        ("N_ped", "G", "r", "delta_ped", True, False, "1/s^2", "yaw control power, eq. 17"),
-        ("K_a", "G", "yaw_int", "delta_ped", True, False, "1/s", "gyro command gain, eq. 17"),
         ("N_col", "G", "r", "delta_col", True, True, "1/s^2", "torque coupling, eq. 9"),
         ("N_v", "F", "r", "v", True, True, "1/(m s)", "weathercock stability (tail rotor), eq. 12"),
         ("N_w", "F", "r", "w", False, True, "1/(m s)", "yaw per heave velocity (torque)"),
         ("A_u", "F", "a_s", "u", False, True, "rad s/m", "speed flapping (ERRATA eq. 13)"),
         ("B_v", "F", "b_s", "v", False, True, "rad s/m", "speed flapping (ERRATA eq. 13)"),
     ]
+    ties, skip, hidden, inputs_in_series = None, None, [], INPUTS
+    if yaw_servo:
+        hidden, yfixed, yspec, yties, skip, ystart = _yaw_servo_loop(params, linear)
+        states += hidden
+        fixed.update(yfixed)
+        spec += yspec
+        ties = {**TIES, **yties}
+        d = {**d, **ystart, "N_servo": d["_N_d"]}
+        inputs_in_series = [u for u in INPUTS if u != "delta_ped"]
+    else:
+        fixed[("F", "yaw_int", "r")] = -1.0
+        spec += [
+            ("N_r", "F", "r", "r", True, False, "1/s", "yaw damping with gyro P loop, eq. 17"),
+            ("N_yi", "F", "r", "yaw_int", True, False, "1/s^2", "gyro integrator, eq. 17"),
+            ("N_ped", "G", "r", "delta_ped", True, False, "1/s^2", "yaw control power, eq. 17"),
+            ("K_a", "G", "yaw_int", "delta_ped", True, False, "1/s", "gyro command gain, eq. 17"),
+        ]
     s = _build("hover", states, INPUTS, outputs, spec, fixed, d, linear, free,
-               "hover model with translational velocities (Mettler-style rotor-fuselage coupling)")
-    return replace(s, actuators=_actuators(params, INPUTS, actuators))
+               "hover model with translational velocities (Mettler-style rotor-fuselage coupling)",
+               ties=ties, skip=skip)
+    act = {k: v for k, v in _actuators(params, inputs_in_series, actuators).items() if k in inputs_in_series}
+    return replace(s, actuators=act, hidden=tuple(hidden))
 
 
 STRUCTURES = {"paper9": paper9, "hover": hover}

@@ -47,9 +47,10 @@ def test_transfer_function_fit_with_delay_and_unstable_pole(pole):
     np.testing.assert_allclose(tf.num, [num, 3 * num], rtol=1e-3)
 
 
-def test_statespace_fit_recovers_paper9_from_exact_frf():
-    truth = paper9(actuators=False).with_values({"tau_lat": 0.03, "tau_lon": 0.025, "tau_ped": 0.02,
-                                                 "tau_col": 0.02, "L_b": 300.0, "inv_tau": 10.0})
+@pytest.mark.parametrize("yaw_servo", [True, False])
+def test_statespace_fit_recovers_paper9_from_exact_frf(yaw_servo):
+    truth = paper9(actuators=False, yaw_servo=yaw_servo).with_values(
+        {"tau_lat": 0.03, "tau_lon": 0.025, "tau_ped": 0.02, "tau_col": 0.02, "L_b": 300.0, "inv_tau": 10.0})
     w = np.geomspace(0.5, 40, 100)
     rows = [truth.outputs.index(o) for o in ("p", "q", "r")]
     T = truth.frequency_response(w, outputs=rows)
@@ -60,7 +61,8 @@ def test_statespace_fit_recovers_paper9_from_exact_frf():
     pairs = ["p/delta_lat", "q/delta_lon", "r/delta_ped", "r/delta_col", "p/delta_lon", "q/delta_lat"]
     fit = fit_statespace(frf, s0, pairs)
     assert fit.J_ave < 1e-4
-    for n in ("L_b", "M_a", "inv_tau", "B_lat", "A_lon", "N_r", "N_ped", "K_a", "tau_lat", "tau_lon"):
+    yaw = ("N_r", "N_servo", "tau_ped") if yaw_servo else ("N_r", "N_ped", "K_a")
+    for n in ("L_b", "M_a", "inv_tau", "B_lat", "A_lon", "tau_lat", "tau_lon") + yaw:
         assert fit.values[n] == pytest.approx(truth.param(n).value, rel=1e-3), n
     st = fit_statistics(fit)
     corr = st.correlation
@@ -96,7 +98,7 @@ def test_pair_selection_and_reduction():
     pairs = select_pairs(frf, None)
     names = {p.name for p in pairs}
     assert "r/delta_col" not in names and "p/delta_lat" in names
-    free = ["L_b", "inv_tau", "B_lat", "N_r", "N_ped", "N_col", "tau_lat", "tau_ped", "tau_col"]
+    free = ["L_b", "inv_tau", "B_lat", "N_r", "N_servo", "N_col", "tau_lat", "tau_ped", "tau_col"]
     fit = fit_statespace(frf, truth.with_free(free), ["p/delta_lat", "r/delta_ped"])
     st = fit_statistics(fit)
     k = st.names.index("N_col")

@@ -29,8 +29,8 @@ def identified():
     from heliid.sim.manoeuvres import SWEEP_HEIGHT_M
 
     p, flight = sweep_flight()
-    r9 = linearize(p, trim(p, height=SWEEP_HEIGHT_M)).reduce("paper9")
-    truth = {q.name: q.value for q in paper9(linear=r9, params=p).params}
+    lin = linearize(p, trim(p, height=SWEEP_HEIGHT_M))  # truth: the full model's entries (servo states kept)
+    truth = {q.name: q.value for q in paper9(linear=lin, params=p).params}
     return p, flight, truth, identify_freq([flight], "paper9", params=p, truth=truth)
 
 
@@ -68,12 +68,13 @@ def test_sweep_detection_without_markers():
 def test_rotor_parameters_recovered(identified):
     _, _, truth, res = identified
     rows = {r["name"]: r for r in res.model.parameters}
+    # within 10 % of the full linearization's entries. Not within a few CR bounds: paper9 has no u, v, and
+    # the missing translational coupling biases inv_tau and the control powers by 3-7 % on this short flight
+    # while their CR bounds are 1-2 % (docs/identification-freq.md, benchmark)
     for name in ROTOR:
         r = rows[name]
         assert r["free"], name
-        err = abs(r["value"] - truth[name])
-        assert err <= 3 * r["cr"], (name, r["value"], truth[name], r["cr"])
-        assert err <= 0.10 * abs(truth[name]), (name, r["value"], truth[name])
+        assert abs(r["value"] - truth[name]) <= 0.10 * abs(truth[name]), (name, r["value"], truth[name])
     # the reduction leaves only acceptable parameters
     free = [r for r in res.model.parameters if r["free"]]
     assert all(r["cr_percent"] <= 20 and r["insensitivity_percent"] <= 10 for r in free)
@@ -82,19 +83,27 @@ def test_rotor_parameters_recovered(identified):
     assert res.fit.J_ave <= log[0]["J_ave"] * 5  # dropping parameters may cost some fit, not a collapse
 
 
-def test_fitted_response_is_the_model_response(identified):
-    _, _, _, res = identified
-    m = res.model
-    w = res.frf.freq_rad_s
-    A, B, C, D = m.A, m.B, m.C, m.D
+def _response(A, B, C, D, w):
     X = np.linalg.solve(1j * w[:, None, None] * np.eye(len(A))[None] - A[None],
                         np.broadcast_to(B, (len(w),) + B.shape).astype(complex))
-    T = C[None] @ X + D[None]
-    tau = np.array([m.input_delay_s[u] for u in m.inputs])
-    s = res.fit.structure
-    T = T * np.exp(-1j * np.outer(w, tau))[:, None, :] * s.actuator_response(w)[:, None, :]
-    rows = [m.outputs.index(o) for o in res.frf.outputs]
+    return C[None] @ X + D[None]
+
+
+def test_fitted_response_and_exported_model(identified):
+    _, _, _, res = identified
+    s, m = res.fit.structure, res.model
+    w = res.frf.freq_rad_s
+    # the fit's response is the structure's state space (hidden tail servo included), delays, series servos
+    tau = s.delays()
+    T = _response(*s.state_space(), w) * (np.exp(-1j * np.outer(w, tau)) * s.actuator_response(w))[:, None, :]
+    rows = [s.outputs.index(o) for o in res.frf.outputs]
     np.testing.assert_allclose(res.fit.response(), T[:, rows, :], rtol=1e-8, atol=1e-12)
+    # MODEL.json holds the 9 states of eq. 19: the hidden servo residualized, which keeps the low-frequency
+    # response (singular perturbation) and the delays
+    assert m.states == ["phi", "theta", "p", "q", "a_s", "b_s", "r", "yaw_int", "psi"]
+    assert [m.input_delay_s[u] for u in m.inputs] == list(tau)
+    wl = np.array([0.05, 0.1])
+    np.testing.assert_allclose(_response(m.A, m.B, m.C, m.D, wl), _response(*s.state_space(), wl), rtol=0.02)
 
 
 def test_model_json_round_trip_and_sampling(identified, tmp_path):

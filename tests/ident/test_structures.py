@@ -20,11 +20,40 @@ def test_paper9_reproduces_linear_model_and_parameter_map():
     from heliid.model import HelicopterParams, linearize, trim
 
     p = HelicopterParams.paper()
-    r9 = linearize(p, trim(p, height=5.0)).reduce("paper9")
-    s = paper9(linear=r9, params=p)
+    lin = linearize(p, trim(p, height=5.0))
+    r9 = lin.reduce("paper9")
+    # equivalent yaw (servo in series): the structure holds the reduced model exactly
+    s = paper9(linear=r9, params=p, yaw_servo=False)
     A, B, C, D = s.state_space()
     np.testing.assert_allclose(A, r9.A, atol=1e-9)
     np.testing.assert_allclose(B, r9.B, atol=1e-9)
+    # tail servo inside the gyro loop, from the full 23-state model: residualizing the hidden servo states
+    # gives heliid.model's own reduction (which residualizes every servo) to rounding
+    sf = paper9(linear=lin, params=p)
+    assert sf.hidden == ("servo_ped", "servo_ped_rate") and "delta_ped" not in sf.actuators
+    A9, B9, _, _ = sf.export_state_space()
+    assert sf.export_states() == list(r9.states)
+    np.testing.assert_allclose(A9, r9.A, rtol=1e-7, atol=1e-7)
+    np.testing.assert_allclose(B9, r9.B, rtol=1e-7, atol=1e-7)
+    assert sf.param("N_servo").value == pytest.approx(lin.A[lin.states.index("r"), lin.states.index("servo_ped")])
+    assert sf.param("N_col").value == pytest.approx(lin.A[lin.states.index("r"), lin.states.index("servo_col")])
+    # the exported parameter_map is exact: a parameter change moves the residualized matrices by scale * change
+    pmf = sf.export_parameter_map()
+    d = {"N_servo": 7.0, "N_r": -0.3, "L_b": 2.0}
+    dA9 = sf.with_values({k: sf.param(k).value + v for k, v in d.items()}).export_state_space()[0] - A9
+    exp9 = np.zeros_like(A9)
+    for e in pmf:
+        if e["parameter"] in d and e["matrix"] == "A":
+            exp9[e["row"], e["col"]] += e["scale"] * d[e["parameter"]]
+    np.testing.assert_allclose(dA9, exp9, atol=1e-6)
+    assert np.any(dA9)
+    # hover: same check against heliid.model's hover reduction
+    rh = lin.reduce("hover")
+    sh = get_structure("hover", linear=lin, params=p)
+    Ah, Bh, _, _ = sh.export_state_space()
+    assert sh.export_states() == list(rh.states)
+    np.testing.assert_allclose(Ah, rh.A, rtol=1e-7, atol=1e-7)
+    np.testing.assert_allclose(Bh, rh.B, rtol=1e-7, atol=1e-7)
     # parameter_map: moving a parameter moves exactly its entries
     pm = s.parameter_map()
     s2 = s.with_values({"L_b": s.param("L_b").value + 1.0, "inv_tau": s.param("inv_tau").value + 1.0})
