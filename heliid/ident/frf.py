@@ -291,9 +291,14 @@ def _prepare(pieces: list[np.ndarray], dt: float, w_max: float) -> tuple[list[np
     return out, dt * q
 
 
-def _window_spectra(pieces, dtd, T_w, w, n_in):
+def _window_spectra(pieces, dtd, T_w, w, n_in, dtype=np.float32):
     """Averaged spectra for one window length on the grid w (rad/s).
 
+    All frames of every channel go through one matrix product with interleaved [h cos, -h sin] (the
+    windowed DFT on the grid, complex in place); each frame's mean is removed afterwards through the
+    window's own transform (X(w) of x - m is X(w) - m H(w)), so frames are copied once. The product runs
+    in ``dtype`` (float32 by default: records are detrended first, and its relative rounding, ~1e-7 to
+    1e-5 on the FRFs, is far below any random error); the averages are always float64.
     Returns gxz [f, in, all] (inputs x every channel), gzz [f, all] (auto spectra), n_windows, n_eff.
     """
     L = int(round(T_w / dtd))
@@ -302,21 +307,29 @@ def _window_spectra(pieces, dtd, T_w, w, n_in):
     for x in pieces:
         if len(x) < L:
             continue
-        v = np.lib.stride_tricks.sliding_window_view(x, L, axis=0)[::step]  # (K, ch, L)
-        frames.append(v)
+        v = np.lib.stride_tricks.sliding_window_view(x, L, axis=0)[::step]  # (K, ch, L) view
+        frames.append(v.astype(dtype, order="C"))
     if not frames:
         return None
-    fr = np.concatenate(frames, axis=0)
-    fr = fr - fr.mean(axis=2, keepdims=True)
+    fr = np.concatenate(frames, axis=0) if len(frames) > 1 else frames[0]
     K, ch, _ = fr.shape
+    nf = len(w)
     h = np.hanning(L + 2)[1:-1]
     arg = np.outer(np.arange(L) * dtd, w)  # (L, f)
-    ec, es = h[:, None] * np.cos(arg), h[:, None] * np.sin(arg)
+    E = np.empty((L, nf, 2), dtype=dtype)  # interleaved (cos, -sin): the product is complex in place
+    E[:, :, 0] = h[:, None] * np.cos(arg)
+    E[:, :, 1] = -h[:, None] * np.sin(arg)
+    E = E.reshape(L, 2 * nf)
     flat = fr.reshape(K * ch, L)
-    X = (flat @ ec - 1j * (flat @ es)).reshape(K, ch, len(w))
+    cdtype = np.complex64 if dtype == np.float32 else np.complex128
+    X = (flat @ E).view(cdtype)  # (K ch, f): one BLAS call for every frame of every channel
+    Hw = (h[:, None] * np.exp(-1j * arg)).sum(axis=0)  # transform of the window itself
+    X -= (flat.mean(axis=1, dtype=np.float64)[:, None] * Hw[None, :]).astype(cdtype)
+    # averages in float64: 1 - coherence of nearly coherent pairs is a small difference of these sums
+    X = X.astype(np.complex128).reshape(K, ch, nf)
     scale = 2.0 * dtd / float(np.sum(h * h))  # one-sided density per Hz, as scipy.signal.csd
-    gxz = scale * np.einsum("kaf,kbf->fab", np.conj(X[:, :n_in]), X, optimize=True) / K
-    gzz = scale * np.mean(np.abs(X) ** 2, axis=0).T  # (f, ch)
+    gxz = (scale / K) * np.einsum("kaf,kbf->fab", np.conj(X[:, :n_in]), X, optimize=True)
+    gzz = scale * np.mean(X.real**2 + X.imag**2, axis=0).T  # (f, ch)
     # independent averages: per record, then summed
     n_eff = 0.0
     for x in pieces:
@@ -359,6 +372,7 @@ def compute_frfs(
     n_windows: int = 5,
     keep_windows: bool = False,
     progress=None,
+    precision: str = "single",
 ) -> FRF:
     """Composite, conditioned FRFs of every output to every input.
 
@@ -371,7 +385,12 @@ def compute_frfs(
     w_max_rad_s : highest frequency of interest (sets the shortest window: 20 periods).
     windows_s : window lengths (s); default ``n_windows`` lengths from :func:`window_lengths`.
     keep_windows : also return each window length's FRF in ``meta["windows"]`` (as FRF objects).
+    precision : "single" (default, fast: the windowed DFT product in float32, FRFs within ~1e-5 relative of
+        "double") or "double".
     """
+    if precision not in ("single", "double"):
+        raise IdentificationError(f"precision must be 'single' or 'double', got {precision!r}")
+    dtype = np.float32 if precision == "single" else np.float64
     inputs, outputs = list(inputs), list(outputs)
     if not inputs or not outputs:
         raise IdentificationError("need at least one input and one output channel")
@@ -415,7 +434,7 @@ def compute_frfs(
     n_in = len(inputs)
     per_window = []
     for k, T_w in enumerate(windows_s):
-        res = _window_spectra(pieces, dtd, float(T_w), w, n_in)
+        res = _window_spectra(pieces, dtd, float(T_w), w, n_in, dtype)
         if res is None:
             continue
         gxz, gzz, K, n_eff = res

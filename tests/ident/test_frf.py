@@ -44,7 +44,11 @@ def test_matches_scipy_csd_on_fft_bins():
     bins = np.arange(3, 80)
     w = 2 * np.pi * bins / T_w
     frf = compute_frfs(_df(t, u=u, y=y), ["u"], ["y"], w_min_rad_s=w[0], w_max_rad_s=w[-1], n_freq=len(w),
-                       windows_s=[T_w])
+                       windows_s=[T_w], precision="double")
+    fast = compute_frfs(_df(t, u=u, y=y), ["u"], ["y"], w_min_rad_s=w[0], w_max_rad_s=w[-1], n_freq=len(w),
+                        windows_s=[T_w])  # float32 product: its documented ~1e-5 relative precision
+    np.testing.assert_allclose(fast.response, frf.response, rtol=1e-5)
+    np.testing.assert_allclose(fast.coherence, frf.coherence, rtol=1e-5)
     assert frf.meta["decimated_sample_time_s"] == pytest.approx(dt)  # fs/(5 f_max) < 2: no decimation
     win = np.hanning(L + 2)[1:-1]
     ud, yd = signal.detrend(u, type="constant"), signal.detrend(y, type="constant")
