@@ -22,10 +22,29 @@ initial states are estimated, two ways:
     Levenberg-Marquardt iterations of :class:`heliid.ident.time.OutputError` converge at once and the
     Cramer-Rao bounds are those of the weighted linear least squares. Windows re-initialise the state.
 
-Which entries are free: by default the non-zero pattern of the physical model's E' (``linearize``) when
-one is given, else every entry in the rows of states that are not pure kinematics. Entries in rows whose
-state no output sees directly are only weakly identifiable from low-frequency gusts; fixing the
-structural zeros is what keeps the estimate well posed.
+Which entries are free (:func:`default_free`): the non-zero pattern of the physical model's E'
+(``linearize``) when one is given; else every entry in the rows of states that are not pure kinematics.
+The kinematic rows (phi, theta, psi, yaw_int and positions) are structurally zero: the wind exerts no force
+on an angle or an integrator state. Without a physical E' the remaining entries are only a superset of
+the physics (q/u_wind, for one, is zero in the model's hover), so pass ``E_physical`` whenever a physical
+model exists.
+
+Identifiability, the same rules for both methods (reported per entry in ``GustFit.held``):
+
+- **not excited**: per body-axis wind component, :func:`wind_excitation` measures the rms of the *measured*
+  (absolute) body wind in the model's band (below 2 Hz, detrended per flight) after its least-squares
+  projection on the controls is removed (conditioning: in closed loop part of the wind shows in the
+  controls). A component below ``min_rms_m_s`` (0.2 m/s) or below ``min_share`` (20 %) of the best-excited
+  component is not excited, and its column is held at the physical value (0 when none is given). A fan
+  blowing horizontally never excites w_wind, and with the relative-wind input the helicopter's own
+  vertical speed would otherwise drive that column: the fit then explains model errors in the collective
+  response, not the wind (measured: E[r,w_wind] 2.26 +- 0.02 against 0.77).
+- **CR above the limit**: an entry whose Cramer-Rao bound exceeds ``cr_max_percent`` (50 %) is held and
+  the rest refitted, worst first (CIFER practice).
+- **bounded**: the linear solves are regularised (column-scaled normal equations with a ridge of 1e-10
+  of their largest eigenvalue), so collinear entries get large bounds (and are held) instead of an
+  unbounded estimate; any estimate larger than ``bound_factor`` (10) times the largest physical entry, or
+  non-finite, is held as implausible.
 
 No wind logged: :func:`require_wind` raises :class:`NoWindMeasurementError`, whose message says so in one
 line and offers the physical model's ``df/dV_wind`` (``linearize(...).E``) instead of inventing one.
@@ -44,7 +63,8 @@ from heliid.ident.time import OutputError, as_structure
 from heliid.ident.verify import VerificationResult, flight_table, verify
 
 __all__ = ["WIND_BODY", "NoWindMeasurementError", "require_wind", "body_wind", "physical_e", "GustFit", "GustResult",
-           "fit_e_time", "fit_e_frequency", "default_free", "identify_gust", "relative_frobenius"]
+           "fit_e_time", "fit_e_frequency", "default_free", "identify_gust", "relative_frobenius",
+           "wind_excitation", "NOT_EXCITED"]
 
 WIND_NED = ("wind_n", "wind_e", "wind_d")
 WIND_BODY = ["u_wind", "v_wind", "w_wind"]
@@ -107,29 +127,151 @@ def relative_frobenius(E_est: np.ndarray, E_true: np.ndarray) -> float:
 
 def default_free(states: Sequence[str], E_physical: np.ndarray | None = None, rel_tol: float = 1e-3
                  ) -> list[tuple[int, int]]:
-    """Free entries of E': the physical model's non-zero pattern, else all non-kinematic rows."""
+    """Free entries of E': the physical model's non-zero pattern, else every column of the rows that are
+    not kinematic (phi, theta, psi, yaw_int, positions: structurally zero, never freed)."""
     if E_physical is not None:
         E_physical = np.asarray(E_physical, float)
         cut = rel_tol * np.max(np.abs(E_physical))
-        return [(int(i), int(j)) for i, j in zip(*np.nonzero(np.abs(E_physical) > cut))]
+        return [(int(i), int(j)) for i, j in zip(*np.nonzero(np.abs(E_physical) > cut))
+                if states[int(i)] not in KINEMATIC_STATES]
     return [(i, j) for i, s in enumerate(states) if s not in KINEMATIC_STATES for j in range(3)]
+
+
+def wind_excitation(tables: Sequence[pd.DataFrame], inputs: Sequence[str] = (), band_hz: float = 2.0,
+                    min_rms_m_s: float = 0.2, min_share: float = 0.2) -> dict[str, dict[str, Any]]:
+    """How well each body-axis wind component (u_wind, v_wind, w_wind: the *measured* wind, not the
+    air-relative one) is excited, conditioned on the controls.
+
+    Per flight the component is detrended, low-passed to ``band_hz`` (the anemometer's white noise is
+    outside the model's band) and its least-squares projection on the controls ``inputs`` is removed
+    (in closed loop the stabiliser answers the gust, so part of the wind is in the controls). Returns
+    per component ``rms_m_s`` (band-limited), ``rms_conditioned_m_s``, ``explained_by_controls`` (share of
+    variance) and ``excited``: conditioned rms >= min_rms_m_s and >= min_share of the best component's.
+    """
+    from scipy import signal
+
+    sums = np.zeros((3, 2))
+    count = 0
+    for df in tables:
+        missing = [c for c in WIND_BODY + list(inputs) if c not in df]
+        if missing:
+            raise IdentificationError(f"excitation check: flight lacks {', '.join(missing)}")
+        t = np.asarray(df["time"], float)
+        dt = float(np.median(np.diff(t)))
+        W = signal.detrend(np.asarray(df[WIND_BODY], float), axis=0)
+        if band_hz * 2 * dt < 1.0 and len(W) > 30:
+            b, a = signal.butter(4, band_hz * 2 * dt)
+            W = signal.filtfilt(b, a, W, axis=0)
+        X = np.column_stack([np.ones(len(W)), t] + [np.asarray(df[i], float) for i in inputs])
+        R = W - X @ np.linalg.lstsq(X, W, rcond=None)[0]
+        sums[:, 0] += np.sum(W * W, axis=0)
+        sums[:, 1] += np.sum(R * R, axis=0)
+        count += len(W)
+    rms = np.sqrt(sums / max(count, 1))
+    best = max(float(rms[:, 1].max()), 1e-300)
+    return {c: {"rms_m_s": float(rms[j, 0]), "rms_conditioned_m_s": float(rms[j, 1]),
+                "explained_by_controls": float(1 - (rms[j, 1] / rms[j, 0]) ** 2) if rms[j, 0] > 0 else 0.0,
+                "excited": bool(rms[j, 1] >= min_rms_m_s and rms[j, 1] >= min_share * best)}
+            for j, c in enumerate(WIND_BODY)}
+
+
+NOT_EXCITED = "held: not excited"
 
 
 @dataclass
 class GustFit:
-    """One estimate of E' with its uncertainty (cr: one-sigma bound per entry, 0 where held)."""
+    """One estimate of E' with its uncertainty (cr: one-sigma bound per entry; NaN where held).
+
+    held : {"E[state,wind]": reason} for entries held at the physical value (0 without one), e.g.
+        "held: not excited", "held: CR 80 % > 50 %", "held: implausible estimate".
+    """
 
     method: str
     E: np.ndarray
     cr: np.ndarray
-    cov: np.ndarray                      # over ``free`` entries, in that order
+    cov: np.ndarray                      # over ``free`` entries, in that order (NaN rows for held ones)
     free: list[tuple[int, int]]
     states: list[str]
     details: dict[str, Any] = field(default_factory=dict)
+    held: dict[str, str] = field(default_factory=dict)
 
     def table(self) -> list[dict[str, Any]]:
         return [{"state": self.states[i], "wind": WIND_BODY[j], "value": float(self.E[i, j]),
-                 "cr": float(self.cr[i, j])} for i, j in self.free]
+                 "cr": float(self.cr[i, j]), "status": self.held.get(_name(self.states, (i, j)), "estimated")}
+                for i, j in self.free]
+
+
+def _name(states: Sequence[str], e: tuple[int, int]) -> str:
+    return f"E[{states[e[0]]},{WIND_BODY[e[1]]}]"
+
+
+def _ridge(X: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares with column scaling and a ridge of 1e-10 of the largest eigenvalue: a collinear or
+    unobservable direction gets a huge variance (and is then held) instead of an unbounded estimate."""
+    sc = np.linalg.norm(X, axis=0)
+    sc[sc == 0] = 1.0
+    Xs = X / sc
+    N = Xs.T @ Xs
+    lam = 1e-10 * max(float(np.linalg.eigvalsh(N).max()), 1e-300)
+    Ninv = np.linalg.inv(N + lam * np.eye(len(sc)))
+    return (Ninv @ (Xs.T @ z)) / sc, Ninv / np.outer(sc, sc)
+
+
+def _fit_with_holds(solve, entries, held, states, cr_max_percent, bound):
+    """Fit ``entries`` not yet in ``held`` with ``solve(active) -> (theta, cov)``; hold (and refit) an
+    implausible / non-finite estimate, then one whose CR exceeds cr_max_percent, worst first."""
+    while True:
+        active = [e for e in entries if _name(states, e) not in held]
+        if not active:
+            return [], np.zeros(0), np.zeros((0, 0)), None
+        theta, cov, extra = solve(active)
+        cr = np.sqrt(np.where(np.diag(cov) >= 0, np.diag(cov), np.inf))
+        bad = ~np.isfinite(theta) | ~np.isfinite(cr) | (np.abs(theta) > bound)
+        if bad.any():
+            k = int(np.argmax(np.where(bad, np.nan_to_num(np.abs(theta), nan=np.inf, posinf=np.inf) + 1, 0)))
+            held[_name(states, active[k])] = "held: implausible estimate (unbounded or beyond the physical scale)"
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            crp = 100 * cr / np.abs(theta)
+        crp = np.where(np.isfinite(crp), crp, np.inf)
+        k = int(np.argmax(crp))
+        if crp[k] > cr_max_percent:
+            held[_name(states, active[k])] = f"held: CR {min(crp[k], 1e6):.0f} % > {cr_max_percent:g} %"
+            continue
+        return active, theta, cov, extra
+
+
+def _assemble(method, n, free, states, E_hold, held, values, cov_of, details) -> GustFit:
+    """GustFit from the estimated entries (values: {entry: value}) and the held ones (at E_hold or 0)."""
+    E = np.zeros((n, 3))
+    cr = np.zeros((n, 3))
+    cov = np.full((len(free), len(free)), 0.0)
+    for k, e in enumerate(free):
+        if _name(states, e) in held:
+            E[e] = 0.0 if E_hold is None else float(np.asarray(E_hold)[e])
+            cr[e] = np.nan
+            cov[k, k] = np.nan
+        else:
+            E[e] = values[e]
+    for (a, b), c in cov_of.items():
+        cov[free.index(a), free.index(b)] = c
+    for e in free:
+        if _name(states, e) not in held:
+            cr[e] = np.sqrt(max(cov[free.index(e), free.index(e)], 0.0))
+    details = dict(details, held=dict(held))
+    return GustFit(method, E, cr, cov, list(free), list(states), details, dict(held))
+
+
+def _initial_holds(free, states, excitation) -> dict[str, str]:
+    if excitation is None:
+        return {}
+    return {_name(states, e): NOT_EXCITED for e in free if not excitation[WIND_BODY[e[1]]]["excited"]}
+
+
+def _bound(E_hold, bound_factor) -> float:
+    if E_hold is None or not np.any(np.asarray(E_hold) != 0):
+        return np.inf
+    return bound_factor * float(np.max(np.abs(E_hold)))
 
 
 def _concat(tables: Sequence[pd.DataFrame], columns: Sequence[str]) -> tuple[np.ndarray, np.ndarray, list]:
@@ -152,8 +294,15 @@ def _concat(tables: Sequence[pd.DataFrame], columns: Sequence[str]) -> tuple[np.
 
 def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str], outputs: Sequence[str],
                states: Sequence[str], free: Sequence[tuple[int, int]], u_trim: Sequence[float] | None = None,
-               window_s: float | None = 10.0, input_delay_s: Sequence[float] | None = None) -> GustFit:
-    """Time-domain estimate of E' with A, B, C, D held (tables must carry u_wind, v_wind, w_wind)."""
+               window_s: float | None = 10.0, input_delay_s: Sequence[float] | None = None,
+               E_hold: np.ndarray | None = None, excitation: dict[str, dict[str, Any]] | None = None,
+               cr_max_percent: float = 50.0, bound_factor: float = 10.0) -> GustFit:
+    """Time-domain estimate of E' with A, B, C, D held (tables must carry u_wind, v_wind, w_wind).
+
+    excitation : :func:`wind_excitation` of the measured body wind; entries of a column not excited are
+        held at ``E_hold`` (the physical E', else 0). Entries with CR > cr_max_percent or implausible
+        values are held too (module docstring); ``GustFit.held`` says which and why.
+    """
     A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, C, D))
     n, m = B.shape
     data, t, segs = _concat(tables, list(inputs) + WIND_BODY + list(outputs))
@@ -161,36 +310,51 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
     w = data[:, m:m + 3]
     y = data[:, m + 3:]
     free = [(int(i), int(j)) for i, j in free]
-
-    def mats(theta):  # eq. 18: x' = A x + B u + E' V_wind, the wind as three more inputs
-        E = np.zeros((n, 3))
-        for (i, j), v in zip(free, theta):
-            E[i, j] = v
-        return A, np.hstack([B, E]), C, np.hstack([D, np.zeros((C.shape[0], 3))])
-
-    names = [f"E[{states[i]},{WIND_BODY[j]}]" for i, j in free]
+    held = _initial_holds(free, states, excitation)
     delays = None if input_delay_s is None else list(input_delay_s) + [0.0, 0.0, 0.0]
-    st = as_structure(mats, names=names, theta0=np.zeros(len(free)))
-    res = OutputError(st, window_s=window_s, input_delay_s=delays, max_iter=6, hold="linear").fit(
-        t, np.hstack([u, w]), y, segments=segs)
-    E = mats(res.theta)[1][:, m:]
-    cr = np.zeros((n, 3))
-    for k, (i, j) in enumerate(free):
-        cr[i, j] = res.cr[k]
-    return GustFit("time", E, cr, res.cov, free, list(states),
-                   {"iterations": res.iterations, "noise_rms": np.sqrt(res.R).tolist(), "window_s": window_s,
-                    "samples": int(len(t))})
+
+    def solve(active):
+        base = np.zeros((n, 3))
+        for e in free:
+            if e not in active and E_hold is not None:
+                base[e] = float(np.asarray(E_hold)[e])
+
+        def mats(theta):  # eq. 18: x' = A x + B u + E' V_wind, the wind as three more inputs
+            E = base.copy()
+            for e, v in zip(active, theta):
+                E[e] = v
+            return A, np.hstack([B, E]), C, np.hstack([D, np.zeros((C.shape[0], 3))])
+
+        st = as_structure(mats, names=[_name(states, e) for e in active], theta0=np.zeros(len(active)))
+        res = OutputError(st, window_s=window_s, input_delay_s=delays, max_iter=6, hold="linear").fit(
+            t, np.hstack([u, w]), y, segments=segs)
+        cov = np.array(res.cov, float)
+        # pinv of a singular information matrix hides an unidentifiable direction: a zero variance is none
+        d = np.diag(cov).copy()
+        d[d <= 1e-30 * max(float(np.max(np.abs(cov))), 1e-300)] = np.inf
+        cov[np.diag_indices_from(cov)] = d
+        return res.theta, cov, res
+
+    active, theta, cov, res = _fit_with_holds(solve, free, held, states, cr_max_percent, _bound(E_hold, bound_factor))
+    values = dict(zip(active, theta))
+    cov_of = {(a, b): cov[ia, ib] for ia, a in enumerate(active) for ib, b in enumerate(active)}
+    details = {"window_s": window_s, "samples": int(len(t)), "excitation": excitation}
+    if res is not None:
+        details.update(iterations=res.iterations, noise_rms=np.sqrt(res.R).tolist())
+    return _assemble("time", n, free, states, E_hold, held, values, cov_of, details)
 
 
 def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str], outputs: Sequence[str],
                     states: Sequence[str], free: Sequence[tuple[int, int]], w_min_rad_s: float | None = None,
                     w_max_rad_s: float = 12.0, coherence_min: float = 0.6, n_freq: int = 80,
                     E_hold: np.ndarray | None = None, eps_floor: float = 0.0,
-                    cr_max_percent: float = 50.0) -> GustFit:
+                    cr_max_percent: float = 50.0, excitation: dict[str, dict[str, Any]] | None = None,
+                    bound_factor: float = 10.0, min_points: int = 3) -> GustFit:
     """Frequency-domain estimate of E' with A held: fit of the conditioned wind-to-output FRFs.
 
-    A wind component with no coherent point (e.g. vertical wind in a horizontal fan test) is not
-    identified: its entries are held at ``E_hold`` (the physical E', or 0) with NaN bounds.
+    A wind component not excited (``excitation``) or with no output pair of at least ``min_points``
+    coherent points (e.g. vertical wind in a horizontal fan test) is not identified: its entries are held
+    at ``E_hold`` (the physical E', or 0) with NaN bounds. CR and plausibility holds as in the time method.
     """
     from heliid.ident.frf import compute_frfs
 
@@ -211,17 +375,16 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
                          np.broadcast_to(np.eye(n), (len(w), n, n)).astype(complex))
     G = C[None] @ Gs
     free = [(int(i), int(j)) for i, j in free]
+    held = _initial_holds(free, states, excitation)
     spacing = np.gradient(w)
     alpha = np.clip(spacing / (4 * np.pi / max(frf.meta.get("windows_s", [2 * np.pi / w[0]]))), 1e-3, 1.0)
-    E = np.zeros((n, 3))
-    cr = np.zeros((n, 3))
-    cov = np.zeros((len(free), len(free)))
-    used = {}
-    held: list[str] = []
-    dropped: list[str] = []
+    used: dict[str, int] = {}
+    values: dict[tuple[int, int], float] = {}
+    cov_of: dict[tuple, float] = {}
     chi2_tot, dof_tot = 0.0, 0
+    bound = _bound(E_hold, bound_factor)
     for j in range(3):
-        cols = [k for k, (i, jj) in enumerate(free) if jj == j]
+        cols = [e for e in free if e[1] == j and _name(states, e) not in held]
         if not cols:
             continue
         rows_X, rows_z, rows_s = [], [], []
@@ -230,73 +393,56 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
             coh = frf.coherence[:, o, m + j]
             eps = frf.random_error[:, o, m + j]
             ok = (coh >= coherence_min) & np.isfinite(T)
-            if not np.any(ok):
+            if ok.sum() < min_points:
                 continue
             # neighbouring grid points closer than the longest window's Hann resolution (4 pi / T) are not
-            # independent: inflate their variance by resolution / spacing (equivalent independent points)
-            # a relative-error floor: no single point is trusted beyond eps_floor (model fidelity, FRF bias),
-            # so a few points with tiny random error cannot dominate the fit
+            # independent: inflate their variance by resolution / spacing (equivalent independent points);
+            # eps_floor: no single point is trusted beyond that relative error (model fidelity, FRF bias)
             sig = np.maximum(np.maximum(eps[ok], eps_floor) * np.abs(T[ok]), 1e-12) / np.sqrt(alpha[ok])
-            X = G[ok][:, o, :][:, [free[k][0] for k in cols]]
-            rows_X.append(X)
+            rows_X.append(G[ok][:, o, :])
             rows_z.append(T[ok])
             rows_s.append(sig)
             used[f"{outputs[o]}/{WIND_BODY[j]}"] = int(ok.sum())
         if not rows_X:
             # this wind component never drove an output coherently: not identified, held (and said so)
-            for k in cols:
-                i = free[k][0]
-                E[i, j] = 0.0 if E_hold is None else float(np.asarray(E_hold)[i, j])
-                cr[i, j] = np.nan
-                cov[k, k] = np.nan
-            held.append(WIND_BODY[j])
+            for e in cols:
+                held[_name(states, e)] = f"held: not identified (no output with {min_points} points of coherence " \
+                                         f">= {coherence_min:g})"
             continue
-        X = np.vstack(rows_X)
+        Xc = np.vstack(rows_X)
         z = np.concatenate(rows_z)
         sd = np.concatenate(rows_s) / np.sqrt(2.0)  # per real and imaginary part
-        Xr_all = np.vstack([X.real, X.imag]) / np.r_[sd, sd][:, None]
+        Xall = np.vstack([Xc.real, Xc.imag]) / np.r_[sd, sd][:, None]
         zr0 = np.r_[z.real, z.imag] / np.r_[sd, sd]
-        active = list(range(len(cols)))
-        fixed_val = np.array([0.0 if E_hold is None else float(np.asarray(E_hold)[free[k][0], j]) for k in cols])
-        while True:
-            # CIFER practice: an entry whose bound exceeds cr_max_percent is held (physical value or 0), refit
-            held_idx = [a for a in range(len(cols)) if a not in active]
-            zr = zr0 - (Xr_all[:, held_idx] @ fixed_val[held_idx] if held_idx else 0.0)
-            Xr = Xr_all[:, active]
-            theta, *_ = np.linalg.lstsq(Xr, zr, rcond=None)
+
+        def solve(active, Xall=Xall, zr0=zr0, cols=cols, j=j):
+            zr = zr0.copy()
+            for e in free:  # entries of this column held: their response moves to the left-hand side
+                if e[1] == j and e not in active and E_hold is not None:
+                    zr = zr - Xall[:, e[0]] * float(np.asarray(E_hold)[e])
+            Xr = Xall[:, [e[0] for e in active]]
+            theta, cj = _ridge(Xr, zr)
             v = zr - Xr @ theta
             dof = max(len(zr) - len(theta), 1)
             chi2 = float(v @ v) / dof
-            cj = np.linalg.pinv(Xr.T @ Xr) * max(chi2, 1.0)
-            crp = 100 * np.sqrt(np.maximum(np.diag(cj), 0)) / np.maximum(np.abs(theta), 1e-300)
-            if len(active) == 0 or crp.max() <= cr_max_percent:
-                break
-            worst = active[int(np.argmax(crp))]
-            active.remove(worst)
-            dropped.append(f"E[{states[free[cols[worst]][0]]},{WIND_BODY[j]}]")
-            if not active:
-                theta, cj, v = np.zeros(0), np.zeros((0, 0)), zr
-                break
-        full = fixed_val.copy()
-        full[active] = theta
-        cfull = np.full((len(cols), len(cols)), 0.0)
-        cfull[np.ix_(active, active)] = cj
-        for a in range(len(cols)):
-            if a not in active:
-                cfull[a, a] = np.nan
-        theta, cj = full, cfull
-        chi2_tot += float(v @ v)
-        dof_tot += dof
-        for a, k in enumerate(cols):
-            i = free[k][0]
-            E[i, j] = theta[a]
-            cr[i, j] = np.sqrt(max(cj[a, a], 0.0))
-            for b, k2 in enumerate(cols):
-                cov[k, k2] = cj[a, b]
-    return GustFit("frequency", E, cr, cov, free, list(states),
-                   {"points_used": used, "reduced_chi2": chi2_tot / max(dof_tot, 1), "not_identified": held,
-                    "held_cr_above_limit": dropped,
-                    "w_range_rad_s": [float(w[0]), float(w[-1])], "coherence_min": coherence_min})
+            return theta, cj * max(chi2, 1.0), (float(v @ v), dof)
+
+        col_entries = [e for e in free if e[1] == j]
+        active, theta, cj, fit = _fit_with_holds(solve, col_entries, held, states, cr_max_percent, bound)
+        for a, e in enumerate(active):
+            values[e] = float(theta[a])
+            for b, e2 in enumerate(active):
+                cov_of[(e, e2)] = float(cj[a, b])
+        if fit is not None:
+            chi2_tot += fit[0]
+            dof_tot += fit[1]
+    details = {"points_used": used, "reduced_chi2": chi2_tot / max(dof_tot, 1),
+               "not_identified": [c for j, c in enumerate(WIND_BODY)
+                                  if any(e[1] == j for e in free)
+                                  and all(_name(states, e) in held for e in free if e[1] == j)],
+               "w_range_rad_s": [float(w[0]), float(w[-1])], "coherence_min": coherence_min,
+               "excitation": excitation}
+    return _assemble("frequency", n, free, states, E_hold, held, values, cov_of, details)
 
 
 @dataclass
@@ -316,7 +462,7 @@ class GustResult:
         out: dict[str, Any] = {"chosen": self.chosen, "notes": self.notes}
         for k, f in self.fits.items():
             out[k] = {"E": f.E.tolist(), "cr": f.cr.tolist(), "free": [list(e) for e in f.free],
-                      "details": f.details}
+                      "held": dict(f.held), "details": f.details}
             if k in self.holdout:
                 out[k]["holdout_tic"] = self.holdout[k].tic
                 out[k]["holdout_tic_mean"] = self.holdout[k].tic_mean
@@ -343,19 +489,23 @@ def _with_wind_model(model: Any, E: np.ndarray) -> Any:
                            input_delay_s=dict(model.input_delay_s), trim=model.trim)
 
 
-def _fit_one(meth, model, C, D, tables, outs, free, window_s, delays, w_max_rad_s, E_physical) -> GustFit:
+def _fit_one(meth, model, C, D, tables, outs, free, window_s, delays, w_max_rad_s, E_physical, excitation,
+             cr_max_percent) -> GustFit:
     if meth == "time":
         return fit_e_time(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
-                          window_s=window_s, input_delay_s=delays)
+                          window_s=window_s, input_delay_s=delays, E_hold=E_physical, excitation=excitation,
+                          cr_max_percent=cr_max_percent)
     return fit_e_frequency(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
-                           w_max_rad_s=w_max_rad_s, E_hold=E_physical)
+                           w_max_rad_s=w_max_rad_s, E_hold=E_physical, excitation=excitation,
+                           cr_max_percent=cr_max_percent)
 
 
 def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None,
                   methods: Sequence[str] = ("frequency", "time"), free: Sequence[tuple[int, int]] | None = None,
                   E_physical: np.ndarray | None = None, outputs: Sequence[str] | None = None,
                   window_s: float | None = 10.0, w_max_rad_s: float = 12.0,
-                  relative_wind: bool | str = "auto", rate_hz: float | None = 50.0) -> GustResult:
+                  relative_wind: bool | str = "auto", rate_hz: float | None = 50.0,
+                  min_rms_m_s: float = 0.2, min_share: float = 0.2, cr_max_percent: float = 50.0) -> GustResult:
     """Estimate E' for ``model`` (IdentifiedModel: A, B held) from gust flights; predict ``holdout``.
 
     flights, holdout : Flight objects or uniform DataFrames with the NED wind logged.
@@ -365,6 +515,10 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
         for the rows of a model without u, v, w (paper9) ``df/dV_body = -E'``: the gust pushes the
         helicopter, and its own velocity change acts through the same E'. "auto": when the model has no
         u, v, w states and the flight measures them.
+    min_rms_m_s, min_share : excitation thresholds of :func:`wind_excitation` (on the measured wind,
+        conditioned on the controls); columns below them are held at ``E_physical`` (0 without it).
+    cr_max_percent : entries with a larger CR bound are held (both methods).
+    Held entries are listed per method in ``GustFit.held`` and summarised in ``notes``.
     The estimate written by :meth:`GustResult.apply` is the method with the lower held-out TIC (time if
     no holdout is given: its bounds are exact least-squares bounds).
     """
@@ -378,7 +532,22 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
             all(c in df for c in ("u", "v", "w")) for df in raw)
     for k, df in enumerate(raw):
         require_wind(df, f"gust flight {k}")
-        tables.append(body_wind(df, relative=bool(relative_wind)))
+    absolute = [body_wind(df) for df in raw]
+    excitation = wind_excitation(absolute, [i for i in model.inputs if all(i in df for df in raw)],
+                                 min_rms_m_s=min_rms_m_s, min_share=min_share)
+    for c, ex in excitation.items():
+        if not ex["excited"]:
+            notes.append(f"{c} not excited ({ex['rms_conditioned_m_s']:.2f} m/s rms conditioned on the controls, "
+                         f"below {min_rms_m_s:g} m/s or {100 * min_share:g} % of the best component): its column "
+                         + ("held at the physical value" if E_physical is not None else
+                            "held at 0 (no physical E' given; pass E_physical to hold the physical value)"))
+    if relative_wind:
+        tables = [body_wind(df, relative=True) for df in raw]
+    else:
+        tables = absolute
+    if E_physical is None and free is None:
+        notes.append("no physical E' given: every entry of the non-kinematic rows was free (a superset of the "
+                     "physics); pass E_physical to free only its non-zero pattern")
     if relative_wind:
         notes.append("disturbance input: air-relative velocity change (body wind minus measured body velocity)")
     outs = [o for o in (outputs or model.outputs) if all(o in df for df in tables)]
@@ -397,7 +566,10 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
             raise IdentificationError(f"unknown gust method {meth!r} (frequency, time)")
         try:
             fits[meth] = _fit_one(meth, model, C, D, tables, outs, free, window_s, delays, w_max_rad_s,
-                                  E_physical)
+                                  E_physical, excitation, cr_max_percent)
+            other = {k: v for k, v in fits[meth].held.items() if v != NOT_EXCITED}
+            if other:
+                notes.append(f"{meth} method held " + "; ".join(f"{k} ({v[6:]})" for k, v in other.items()))
         except IdentificationError as exc:
             failed[meth] = str(exc)
             notes.append(f"{meth} method not available on these flights: {exc}")
