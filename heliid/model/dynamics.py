@@ -3,9 +3,10 @@
 ``rhs(x, u, wind_ned, pvec, xdot)`` writes dx/dt of the 23-state vector (``STATE_NAMES``) for absolute
 controls ``u = [delta_lat, delta_lon, delta_ped, delta_col]`` (rad), the air's NED velocity ``wind_ned``
 (m/s) and ``pvec = HelicopterParams.to_vector()``. It is a pure function: scalar math, no allocation.
-``rhs_body_wind`` takes body-axis wind instead (the E' inputs of eq. 18). ``outputs`` /
-``rhs_outputs`` also give thrust, induced velocity, torque, tail thrust, specific force, hub height
-(``OUTPUT_NAMES``).
+``rhs_warm(x, u, wind_ned, pvec, xdot, warm)`` is the same with the inflow solves warm-started from
+``warm`` (the simulator's per-flight scratch). ``rhs_body_wind`` takes body-axis wind instead (the E'
+inputs of eq. 18). ``outputs`` / ``rhs_outputs`` also give thrust, induced velocity, torque, tail thrust,
+specific force, hub height (``OUTPUT_NAMES``).
 
 Conventions (docs/architecture.md): body x fwd, y right, z down; NED; 3-2-1 Euler angles; a_s > 0 tilts the
 tip-path plane aft, b_s > 0 right; w and induced velocity positive down; rotor_sense = +1 is clockwise
@@ -22,11 +23,67 @@ from numba import njit
 from heliid.model import params as P
 from heliid.model.states import N_OUTPUTS, N_STATES
 
-__all__ = ["rhs", "rhs_body_wind", "outputs", "rhs_outputs", "inflow_solve", "ground_effect_factor"]
+__all__ = ["rhs", "rhs_warm", "rhs_body_wind", "outputs", "rhs_outputs", "inflow_solve", "inflow_solve_warm",
+           "ground_effect_factor"]
 
 NEWTON_TOL = 1e-10     # m/s: |delta v_i| at which the inflow Newton iteration stops (ERRATA eq. 8)
 NEWTON_MAXIT = 40
 Z_HUB_MIN_R = 0.2      # hub heights below 0.2 R are treated as 0.2 R (keeps ground effect finite in a crash)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _inflow_newton(v, cc, kk, mu2, w_r):  # pragma: no cover - compiled
+    """Newton on ``g(v) = v s + kk v - cc`` with ``s = sqrt(mu2 + (w_r - v)^2)``, from v, to |dv| < 1e-10.
+
+    One division per step: ``dv = g / g'`` with ``g' = s - v (w_r - v) / s + kk`` written as
+    ``g s / (s^2 - v (w_r - v) + kk s)``. Returns (v, converged)."""
+    for _ in range(NEWTON_MAXIT):
+        d = w_r - v
+        s2 = mu2 + d * d + 1e-14
+        s = math.sqrt(s2)
+        g = v * s - cc + kk * v
+        den = s2 - v * d + kk * s           # = s g'(v)
+        if den < 0.05 * kk * s:             # vortex-ring region: keep the step finite (g' >= 0.05 kk)
+            den = 0.05 * kk * s
+        dv = g * s / den
+        if dv > 5.0:
+            dv = 5.0
+        elif dv < -5.0:
+            dv = -5.0
+        v -= dv
+        if abs(dv) < NEWTON_TOL:
+            return v, True
+    return v, False
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _inflow_cold_start(cc, kk, mu2, w_r):  # pragma: no cover - compiled
+    # the smaller of two bounds (exact for w_r = 0 in their limits): the hover quadratic
+    # v|v| + kk v = cc (s = |v|) and the edgewise-flight estimate (s = sqrt(mu2 + w_r^2))
+    v = 0.5 * (-kk + math.sqrt(kk * kk + 4.0 * abs(cc)))
+    v_fwd = abs(cc) / (math.sqrt(mu2 + w_r * w_r) + kk)
+    if v_fwd < v:
+        v = v_fwd
+    if cc < 0.0:
+        v = -v
+    return v
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _inflow(c0, mu2, w_r, K, two_rho_A, k_ge, v_guess):  # pragma: no cover - compiled
+    """(T, v) as :func:`inflow_solve`; Newton starts from v_guess when that cannot change the root."""
+    kk = K * k_ge / two_rho_A
+    cc = K * c0 / two_rho_A
+    # g is strictly increasing (unique root) when |w_r| < kk or w_r^2 <= 8 mu2: g' = N/s + kk with
+    # N = 2 v^2 - 3 w_r v + mu2 + w_r^2 and N/s >= -|w_r|, N >= 0 when w_r^2 <= 8 mu2. Only then
+    # (and for a guess of the sign of T) is a warm start used, so it finds the same root as a cold one.
+    warm = (math.isfinite(v_guess) and v_guess * cc > 0.0
+            and (abs(w_r) < kk or w_r * w_r <= 8.0 * mu2))
+    v = v_guess if warm else _inflow_cold_start(cc, kk, mu2, w_r)
+    v, ok = _inflow_newton(v, cc, kk, mu2, w_r)
+    if warm and not ok:
+        v, ok = _inflow_newton(_inflow_cold_start(cc, kk, mu2, w_r), cc, kk, mu2, w_r)
+    return K * (c0 - k_ge * v), v
 
 
 @njit(cache=True, error_model="numpy")
@@ -39,32 +96,14 @@ def inflow_solve(c0, mu2, w_r, K, two_rho_A, k_ge):  # pragma: no cover - compil
     (v carries the sign of T). ``k_ge`` scales the induced velocity at the disc for ground effect.
     Returns (T, v) with v the out-of-ground-effect momentum inflow; the disc sees ``k_ge v``.
     """
-    kk = K * k_ge / two_rho_A
-    cc = K * c0 / two_rho_A
-    # start from the smaller of two bounds (exact for w_r = 0 in their limits): the hover quadratic
-    # v|v| + kk v = cc (s = |v|) and the edgewise-flight estimate (s = sqrt(mu2 + w_r^2))
-    v = 0.5 * (-kk + math.sqrt(kk * kk + 4.0 * abs(cc)))
-    v_fwd = abs(cc) / (math.sqrt(mu2 + w_r * w_r) + kk)
-    if v_fwd < v:
-        v = v_fwd
-    if cc < 0.0:
-        v = -v
-    for _ in range(NEWTON_MAXIT):
-        d = w_r - v
-        s = math.sqrt(mu2 + d * d + 1e-14)
-        g = v * s - cc + kk * v
-        dg = s - v * d / s + kk
-        if dg < 0.05 * kk:          # vortex-ring region: keep the step finite
-            dg = 0.05 * kk
-        dv = g / dg
-        if dv > 5.0:
-            dv = 5.0
-        elif dv < -5.0:
-            dv = -5.0
-        v -= dv
-        if abs(dv) < NEWTON_TOL:
-            break
-    return K * (c0 - k_ge * v), v
+    return _inflow(c0, mu2, w_r, K, two_rho_A, k_ge, math.nan)
+
+
+@njit(cache=True, error_model="numpy")
+def inflow_solve_warm(c0, mu2, w_r, K, two_rho_A, k_ge, v_guess):  # pragma: no cover - compiled
+    """As :func:`inflow_solve`, Newton started from ``v_guess`` (e.g. the previous step's v) when the root
+    is provably unique there (else, or for a NaN guess, from the cold start). Same tolerance."""
+    return _inflow(c0, mu2, w_r, K, two_rho_A, k_ge, v_guess)
 
 
 @njit(cache=True, error_model="numpy")
@@ -105,9 +144,11 @@ def _servo(pos, rate, cmd, lo, hi, rmax, wn, zeta, order, xdot, i_pos, i_rate): 
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs):  # pragma: no cover - compiled
+def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs, vg_mr, vg_tr):  # pragma: no cover
     """Everything: writes xdot, returns the OUTPUT_NAMES values as a tuple. (uw, vw, ww) is body-axis wind;
-    (sf, cf, st, ct, ss, cs) are sin/cos of phi, theta, psi (computed once by the caller)."""
+    (sf, cf, st, ct, ss, cs) are sin/cos of phi, theta, psi (computed once by the caller); vg_mr, vg_tr
+    are Newton starting guesses of the main and tail inflow (NaN: cold start). The last two entries of
+    the tuple are the main and tail momentum inflows solved (for the next call's warm start)."""
     m, g = p[P.P_MASS], p[P.P_G]
     sense = p[P.P_SENSE]
     R, omega = p[P.P_R], p[P.P_OMEGA]
@@ -136,7 +177,7 @@ def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs):  # pragma: no cove
     w_r = wa + a_s * ua - b_s * va                  # eq. 8 (ERRATA)
     c0 = w_r + (2.0 / 3.0) * omr * p[P.P_KCOL] * d_col
     mu2 = ua * ua + va * va
-    T, v_mom = inflow_solve(c0, mu2, w_r, K, 2.0 * rho * area, k_ge)
+    T, v_mom = _inflow(c0, mu2, w_r, K, 2.0 * rho * area, k_ge, vg_mr)
     vi = k_ge * v_mom
 
     # ---- main-rotor forces and moments (eq. 9)
@@ -171,8 +212,8 @@ def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs):  # pragma: no cove
     u_tr = ua - qr * h_tr
     w_tr = wa + qr * l_tr
     c0_tr = v_tr + (2.0 / 3.0) * om_tr * R_tr * p[P.P_KPED] * d_ped
-    T_tr, _vtr = inflow_solve(c0_tr, u_tr * u_tr + w_tr * w_tr, v_tr, K_tr,
-                              2.0 * rho * math.pi * R_tr * R_tr, 1.0)
+    T_tr, v_trm = _inflow(c0_tr, u_tr * u_tr + w_tr * w_tr, v_tr, K_tr, 2.0 * rho * math.pi * R_tr * R_tr, 1.0,
+                          vg_tr)
     Y_tr = -T_tr
     L_tr = Y_tr * h_tr                              # eq. 12 (vertical offset)
     N_tr = -Y_tr * l_tr                             # eq. 12 (horizontal offset)
@@ -275,7 +316,7 @@ def _core(x, u, uw, vw, ww, p, xdot, sf, cf, st, ct, ss, cs):  # pragma: no cove
     _servo(x[17], x[21], ped_cmd, p[P.P_PED_MIN], p[P.P_PED_MAX], p[P.P_PED_RATE], wn, zeta, order, xdot, 17, 21)
     _servo(x[18], x[22], u[3], p[P.P_COL_MIN], p[P.P_COL_MAX], p[P.P_COL_RATE], wn, zeta, order, xdot, 18, 22)
 
-    return T, vi, Q, sense * T_tr, ax, ay, az, z_hub, power, Fn_tot, k_ge
+    return T, vi, Q, sense * T_tr, ax, ay, az, z_hub, power, Fn_tot, k_ge, v_mom, v_trm
 
 
 @njit(cache=True, error_model="numpy")
@@ -290,14 +331,36 @@ def rhs(x, u, wind_ned, pvec, xdot):  # pragma: no cover - compiled
     uw = ct * cs * wn_ + ct * ss * we_ - st * wd_
     vw = (sf * st * cs - cf * ss) * wn_ + (sf * st * ss + cf * cs) * we_ + sf * ct * wd_
     ww = (cf * st * cs + sf * ss) * wn_ + (cf * st * ss - sf * cs) * we_ + cf * ct * wd_
-    _core(x, u, uw, vw, ww, pvec, xdot, sf, cf, st, ct, ss, cs)
+    _core(x, u, uw, vw, ww, pvec, xdot, sf, cf, st, ct, ss, cs, math.nan, math.nan)
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_warm(x, u, wind_ned, pvec, xdot, warm):  # pragma: no cover - compiled
+    """:func:`rhs` with the two inflow Newton solves started from ``warm = [v_main, v_tail]`` (m/s; NaN = cold)
+    and the solutions written back into ``warm`` (the simulator carries it from call to call).
+
+    Same tolerance (|dv| < 1e-10) and the same root as the cold solve (a guess is used only where the
+    root is unique), so xdot agrees with :func:`rhs` to round-off; the result depends on the guess only
+    at that level, so keep :func:`rhs` for finite differences (trim, linearize)."""
+    phi, theta, psi = x[6], x[7], x[8]
+    sf, cf = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    ss, cs = math.sin(psi), math.cos(psi)
+    wn_, we_, wd_ = wind_ned[0], wind_ned[1], wind_ned[2]
+    uw = ct * cs * wn_ + ct * ss * we_ - st * wd_
+    vw = (sf * st * cs - cf * ss) * wn_ + (sf * st * ss + cf * cs) * we_ + sf * ct * wd_
+    ww = (cf * st * cs + sf * ss) * wn_ + (cf * st * ss - sf * cs) * we_ + cf * ct * wd_
+    res = _core(x, u, uw, vw, ww, pvec, xdot, sf, cf, st, ct, ss, cs, warm[0], warm[1])
+    warm[0] = res[N_OUTPUTS]
+    warm[1] = res[N_OUTPUTS + 1]
 
 
 @njit(cache=True, error_model="numpy")
 def rhs_body_wind(x, u, wind_body, pvec, xdot):  # pragma: no cover - compiled
     """As :func:`rhs` with the wind given in body axes [u_wind, v_wind, w_wind] (the E' inputs, eq. 18)."""
     _core(x, u, wind_body[0], wind_body[1], wind_body[2], pvec, xdot,
-          math.sin(x[6]), math.cos(x[6]), math.sin(x[7]), math.cos(x[7]), math.sin(x[8]), math.cos(x[8]))
+          math.sin(x[6]), math.cos(x[6]), math.sin(x[7]), math.cos(x[7]), math.sin(x[8]), math.cos(x[8]),
+          math.nan, math.nan)
 
 
 @njit(cache=True, error_model="numpy")
@@ -311,7 +374,7 @@ def rhs_outputs(x, u, wind_ned, pvec, xdot, out):  # pragma: no cover - compiled
     uw = ct * cs * wn_ + ct * ss * we_ - st * wd_
     vw = (sf * st * cs - cf * ss) * wn_ + (sf * st * ss + cf * cs) * we_ + sf * ct * wd_
     ww = (cf * st * cs + sf * ss) * wn_ + (cf * st * ss - sf * cs) * we_ + cf * ct * wd_
-    res = _core(x, u, uw, vw, ww, pvec, xdot, sf, cf, st, ct, ss, cs)
+    res = _core(x, u, uw, vw, ww, pvec, xdot, sf, cf, st, ct, ss, cs, math.nan, math.nan)
     for i in range(N_OUTPUTS):
         out[i] = res[i]
 

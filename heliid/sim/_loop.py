@@ -36,7 +36,8 @@ TRUTH_COLS = 1 + N_STATE + N_TRUTH_EXTRA
 I_NSTEPS, I_CTRL, I_IMU, I_ATT, I_GPS, I_ANEM, I_TRUTH = 0, 1, 2, 3, 4, 5, 6
 I_LAT_IMU, I_LAT_ATT, I_LAT_GPS, I_LAT_ANEM, I_NCTRL_LOG, I_RING = 7, 8, 9, 10, 11, 12
 I_CLOG = 13  # integration steps between controller-table rows (a multiple of I_CTRL)
-N_ICFG = 14
+I_WARM = 14  # 1: call rhs_w (warm-started variant with per-flight scratch), 0: the plain rhs
+N_ICFG = 15
 # float configuration (fcfg) indices
 F_DT, F_G, F_SKID, F_EXC_DT, F_REF_DT, F_WIND_DT = 0, 1, 2, 3, 4, 5
 F_UMIN, F_UMAX = 6, 10
@@ -54,6 +55,11 @@ _i1 = types.int64[::1]
 _i2 = types.int64[:, ::1]
 RHS_SIGNATURE = types.void(_a1, _a1, _a1, _a1, _a1)
 RHS_FUNCTION_TYPE = types.FunctionType(RHS_SIGNATURE)
+#: rhs_w(x, u, wind_ned, pvec, xdot, warm): warm (N_WARM floats, NaN at the start of a flight) is scratch the
+#: right-hand side reads as a starting guess and overwrites (heliid.model.dynamics.rhs_warm: inflow velocities)
+RHS_WARM_SIGNATURE = types.void(_a1, _a1, _a1, _a1, _a1, _a1)
+RHS_WARM_FUNCTION_TYPE = types.FunctionType(RHS_WARM_SIGNATURE)
+N_WARM = 4
 
 
 @njit(cache=True)
@@ -113,6 +119,15 @@ def _truth_measurement(x, xd, wind, g, row):
     row[18] = wind[2]
 
 
+@njit(cache=True, inline="always")
+def _f(rhs, rhs_w, warm, x, u, wind, pvec, xdot, scr):
+    """One right-hand-side evaluation: the warm-started variant when the flight has one."""
+    if warm:
+        rhs_w(x, u, wind, pvec, xdot, scr)
+    else:
+        rhs(x, u, wind, pvec, xdot)
+
+
 @njit(cache=True)
 def _check_failure(x, t, fcfg, status):
     for i in range(x.shape[0]):
@@ -159,11 +174,12 @@ def _check_failure(x, t, fcfg, status):
 
 # carry (the loop's state between chunks of one flight): float and integer layouts
 CF_X, CF_K1, CF_U, CF_W0, CF_MEAS = 0, N_STATE, 2 * N_STATE, 2 * N_STATE + 4, 2 * N_STATE + 7
-N_CARRY_F = CF_MEAS + N_MEAS
+CF_WARM = CF_MEAS + N_MEAS
+N_CARRY_F = CF_WARM + N_WARM
 N_CARRY_I = 10  # next ticks imu, att, gps, anem, truth, ctrl; next ring writes imu, att, gps, anem
 
 
-def _flight_kernel_py(x0, pvec, rhs, step_fn, cstate, cparams, icfg, fcfg, exc, ref, wind,
+def _flight_kernel_py(x0, pvec, rhs, rhs_w, step_fn, cstate, cparams, icfg, fcfg, exc, ref, wind,
                       nz_imu, nz_att, nz_gps, nz_anem,
                       log_imu, log_att, log_gps, log_act, log_anem, log_truth, log_ctrl, counts, status,
                       carry_f, carry_i, ring, k_start, k_end):
@@ -180,6 +196,8 @@ def _flight_kernel_py(x0, pvec, rhs, step_fn, cstate, cparams, icfg, fcfg, exc, 
     u = carry_f[CF_U:CF_U + 4]
     w0 = carry_f[CF_W0:CF_W0 + 3]
     meas = carry_f[CF_MEAS:CF_MEAS + N_MEAS]
+    scr = carry_f[CF_WARM:CF_WARM + N_WARM]
+    warm = icfg[I_WARM] != 0
     xt = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
@@ -201,11 +219,13 @@ def _flight_kernel_py(x0, pvec, rhs, step_fn, cstate, cparams, icfg, fcfg, exc, 
             x[j] = x0[j]
         for j in range(N_MEAS):
             meas[j] = 0.0
+        for j in range(N_WARM):
+            scr[j] = math.nan
         _interp_row(wind, fcfg[F_WIND_DT], 0.0, w0, False)
         # until the first controller tick (k = 0) the actuators hold the plant's servo positions
         for i in range(4):
             u[i] = x[15 + i]
-        rhs(x, u, w0, pvec, k1)
+        _f(rhs, rhs_w, warm, x, u, w0, pvec, k1, scr)
         # next step at which each group samples (ticks) and at which the ring must hold the truth it will read
         for i in range(6):
             carry_i[i] = 0
@@ -309,7 +329,7 @@ def _flight_kernel_py(x0, pvec, rhs, step_fn, cstate, cparams, icfg, fcfg, exc, 
                 for j in range(10):
                     log_ctrl[i, 1 + n_clog + j] = refk[j]
                 counts[C_CTRL] = i + 1
-            rhs(x, u, w0, pvec, k1)  # the servo derivatives depend on the new command
+            _f(rhs, rhs_w, warm, x, u, w0, pvec, k1, scr)  # the servo derivatives depend on the new command
 
         # --- truth ---
         if k == n_truth:
@@ -333,45 +353,45 @@ def _flight_kernel_py(x0, pvec, rhs, step_fn, cstate, cparams, icfg, fcfg, exc, 
         _interp_row(wind, fcfg[F_WIND_DT], t + dt, w1, False)
         for j in range(nx):
             xt[j] = x[j] + 0.5 * dt * k1[j]
-        rhs(xt, u, wh, pvec, k2)
+        _f(rhs, rhs_w, warm, xt, u, wh, pvec, k2, scr)
         for j in range(nx):
             xt[j] = x[j] + 0.5 * dt * k2[j]
-        rhs(xt, u, wh, pvec, k3)
+        _f(rhs, rhs_w, warm, xt, u, wh, pvec, k3, scr)
         for j in range(nx):
             xt[j] = x[j] + dt * k3[j]
-        rhs(xt, u, w1, pvec, k4)
+        _f(rhs, rhs_w, warm, xt, u, w1, pvec, k4, scr)
         for j in range(nx):
             x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         if _check_failure(x, t + dt, fcfg, status):
             break
         for j in range(3):
             w0[j] = w1[j]
-        rhs(x, u, w0, pvec, k1)  # first stage of the next step (reused: u and wind unchanged)
+        _f(rhs, rhs_w, warm, x, u, w0, pvec, k1, scr)  # first stage of the next step (reused: u and wind unchanged)
     carry_i[0], carry_i[1], carry_i[2], carry_i[3] = n_imu, n_att, n_gps, n_anem
     carry_i[4], carry_i[5] = n_truth, n_ctrl
     carry_i[6], carry_i[7], carry_i[8], carry_i[9] = w_imu, w_att, w_gps, w_anem
 
 
 _FLIGHT_SIG = types.void(
-    _a1, _a1, RHS_FUNCTION_TYPE, STEP_FUNCTION_TYPE, _a1, _a1, _i1, _a1, _a2, _a2, _a2,
+    _a1, _a1, RHS_FUNCTION_TYPE, RHS_WARM_FUNCTION_TYPE, STEP_FUNCTION_TYPE, _a1, _a1, _i1, _a1, _a2, _a2, _a2,
     _a2, _a2, _a2, _a2,
     _a2, _a2, _a2, _a2, _a2, _a2, _a2, _i1, _a1,
     _a1, _i1, _a2, types.int64, types.int64,
 )
 
 
-def _batch_kernel_py(X0, P, rhs, step_fn, CS, CP, ICFG, FCFG, EXC, REF, WIND,
+def _batch_kernel_py(X0, P, rhs, rhs_w, step_fn, CS, CP, ICFG, FCFG, EXC, REF, WIND,
                      NZ_IMU, NZ_ATT, NZ_GPS, NZ_ANEM,
                      L_IMU, L_ATT, L_GPS, L_ACT, L_ANEM, L_TRUTH, L_CTRL, COUNTS, STATUS, CARRY_F, CARRY_I, RING):
     for b in prange(X0.shape[0]):
-        _flight_compiled(X0[b], P[b], rhs, step_fn, CS[b], CP[b], ICFG[b], FCFG[b], EXC[b], REF[b], WIND[b],
+        _flight_compiled(X0[b], P[b], rhs, rhs_w, step_fn, CS[b], CP[b], ICFG[b], FCFG[b], EXC[b], REF[b], WIND[b],
                          NZ_IMU[b], NZ_ATT[b], NZ_GPS[b], NZ_ANEM[b],
                          L_IMU[b], L_ATT[b], L_GPS[b], L_ACT[b], L_ANEM[b], L_TRUTH[b], L_CTRL[b],
                          COUNTS[b], STATUS[b], CARRY_F[b], CARRY_I[b], RING[b], 0, ICFG[b, I_NSTEPS])
 
 
 _BATCH_SIG = types.void(
-    _a2, _a2, RHS_FUNCTION_TYPE, STEP_FUNCTION_TYPE, _a2, _a2, _i2, _a2, _a3, _a3, _a3,
+    _a2, _a2, RHS_FUNCTION_TYPE, RHS_WARM_FUNCTION_TYPE, STEP_FUNCTION_TYPE, _a2, _a2, _i2, _a2, _a3, _a3, _a3,
     _a3, _a3, _a3, _a3,
     _a3, _a3, _a3, _a3, _a3, _a3, _a3, _i2, _a2,
     _a2, _i2, _a3,

@@ -4,6 +4,11 @@
 paper model via :func:`heliid.sim.simulate`, or any right-hand side with the same numba signature
 ``rhs(x, u, wind_ned, pvec, xdot)`` over the 23-state vector). :func:`run_setups` groups flights that
 share the same ``rhs`` and controller ``step_fn`` and runs each group in one parallel call.
+
+A right-hand side may come with a warm-started variant ``rhs_warm(x, u, wind_ned, pvec, xdot, warm)``
+(``FlightSetup.rhs_warm``; for the paper model's ``heliid.model.dynamics.rhs`` it is found automatically):
+the loop then calls it with a per-flight scratch array carried from call to call (the model keeps its
+inflow velocities there, so each Newton solve starts from the previous one).
 """
 
 from __future__ import annotations
@@ -69,6 +74,22 @@ class FlightSetup:
     u_min: np.ndarray = field(default_factory=lambda: np.full(4, -np.inf))
     u_max: np.ndarray = field(default_factory=lambda: np.full(4, np.inf))
     limits: FailureLimits = field(default_factory=FailureLimits)
+    rhs_warm: Any = None  # optional warm-started variant of rhs (None: found for the paper model, else none)
+
+
+def warm_variant(s: FlightSetup):
+    """The warm-started right-hand side the loop uses for this flight, or None (plain rhs)."""
+    if s.rhs_warm is not None:
+        return s.rhs_warm
+    from heliid.model import dynamics
+
+    return dynamics.rhs_warm if s.rhs is dynamics.rhs else None
+
+
+def _dummy_warm():
+    from heliid.model import dynamics
+
+    return dynamics.rhs_warm  # passed where a flight has no warm variant (never called: icfg[I_WARM] = 0)
 
 
 @dataclass
@@ -141,6 +162,8 @@ class _Prepared:
         self.icfg[L.I_NCTRL_LOG] = n_clog
         self.icfg[L.I_CLOG] = every["clog"]
         self.icfg[L.I_RING] = max(lat.values()) + 1
+        self.rhs_warm = warm_variant(s)
+        self.icfg[L.I_WARM] = int(self.rhs_warm is not None)
         lim = s.limits
         self.fcfg = np.zeros(L.N_FCFG)
         self.fcfg[L.F_DT] = dt
@@ -226,9 +249,10 @@ def _run_one(s: FlightSetup, p: _Prepared, progress: Callable[[float], None] | N
     n_steps = int(p.icfg[L.I_NSTEPS])
     step = n_steps if progress is None else max(int(chunk_steps), 1)
     kernel, fn = L.flight_kernel(), step_function_of(s.controller)
+    rhs_w = _dummy_warm() if p.rhs_warm is None else p.rhs_warm
     for k0 in range(0, n_steps, step):
-        kernel(p.x0, p.pvec, s.rhs, fn, p.cstate, p.cparams, p.icfg, p.fcfg, p.exc, p.ref, p.wind, *p.noise, *logs,
-               counts, status, carry_f, carry_i, ring, k0, min(k0 + step, n_steps))
+        kernel(p.x0, p.pvec, s.rhs, rhs_w, fn, p.cstate, p.cparams, p.icfg, p.fcfg, p.exc, p.ref, p.wind, *p.noise,
+               *logs, counts, status, carry_f, carry_i, ring, k0, min(k0 + step, n_steps))
         if progress is not None:
             progress(min(k0 + step, n_steps) / n_steps)
         if status[0] != L.FAIL_NONE:
@@ -280,7 +304,9 @@ def _run_group(setups: list[FlightSetup], preps: list[_Prepared], progress=None)
     CARRY_I = np.zeros((len(preps), L.N_CARRY_I), dtype=np.int64)
     RING = np.zeros((len(preps), max(int(p.icfg[L.I_RING]) for p in preps), L.N_RING))
     s0 = setups[0]
-    L.batch_kernel()(X0, P, s0.rhs, step_function_of(s0.controller), CS, CP, ICFG, FCFG, EXC, REF, WIND, *NZ, *LOGS,
+    rhs_w = _dummy_warm() if preps[0].rhs_warm is None else preps[0].rhs_warm
+    L.batch_kernel()(X0, P, s0.rhs, rhs_w, step_function_of(s0.controller), CS, CP, ICFG, FCFG, EXC, REF, WIND,
+                     *NZ, *LOGS,
                      COUNTS, STATUS, CARRY_F, CARRY_I, RING)
     out = []
     for b, (s, p) in enumerate(zip(setups, preps)):
@@ -300,7 +326,7 @@ def run_setups(setups: list[FlightSetup], progress: Callable[[float], None] | No
     results: list[RawFlight | None] = [None] * len(setups)
     groups: dict[tuple[int, int], list[int]] = {}
     for i, s in enumerate(setups):
-        groups.setdefault((id(s.rhs), id(step_function_of(s.controller))), []).append(i)
+        groups.setdefault((id(s.rhs), id(preps_all[i].rhs_warm), id(step_function_of(s.controller))), []).append(i)
     done = 0
     n = len(setups)
     for idx in groups.values():
