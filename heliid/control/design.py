@@ -38,12 +38,22 @@ DEFAULT_OBSERVER = {"gust_m_s": 1.0, "flap_rad": 0.005, "yaw_int_rad": 0.01, "ra
 
 
 # ----------------------------------------------------------------- model access
-def _paper9(model):
-    """A, B (9x4, lat lon ped col), E (9x3 or None) in PAPER9_STATES order from an IdentifiedModel."""
+TRANSLATIONAL = ("u", "v", "w")
+
+
+def _paper9(model, notes=None):
+    """A, B (9x4, lat lon ped col), E (9x3 or None) in PAPER9_STATES order from an IdentifiedModel.
+
+    A model with the translational velocities as extra states (the ``hover`` structure) is truncated to
+    the attitude states (their coupling into the attitude dynamics is dropped; noted)."""
     missing = [s for s in PAPER9_STATES if s not in model.states]
-    if missing or len(model.states) != len(PAPER9_STATES):
+    extra = [s for s in model.states if s not in PAPER9_STATES]
+    if missing or any(s not in TRANSLATIONAL for s in extra):
         raise ArtifactError(f"the attitude design needs the 9-state model of eq. 19 ({', '.join(PAPER9_STATES)}); "
                             f"this model has states {', '.join(model.states)}", where="states")
+    if extra and notes is not None:
+        notes.append(f"model structure {model.structure!r}: attitude design on its 9 attitude states "
+                     f"(the {', '.join(extra)} couplings are truncated)")
     ix = [model.states.index(s) for s in PAPER9_STATES]
     bad = [u for u in ATTITUDE_INPUTS if u not in model.inputs]
     if bad:
@@ -89,7 +99,7 @@ def _thrust_model(model, lin, tp, params):
     """Body-z specific force at trim (m/s^2, positive up) and Z_col = d(w_dot)/d(delta_col) (m/s^2/rad)."""
     if "w" in model.states and "delta_col" in model.inputs:
         z_col = float(model.B[model.states.index("w"), model.inputs.index("delta_col")])
-        src = "identified model B[w, delta_col]"
+        src = "MODEL.json B[w, delta_col]"
     else:
         red = lin.reduce("hover")
         z_col = float(red.B[red.states.index("w"), red.inputs.index("delta_col")])
@@ -241,7 +251,7 @@ def synthesize(model, kind: str = "hinf_ppc", gamma_margin: float = 1.2, gamma: 
         raise SynthesisError(f"controller rate must be a positive number of Hz (got {rate_hz})", where="rate")
     config = dict(config or {})
     notes: list[str] = []
-    A, B4, E = _paper9(model)
+    A, B4, E = _paper9(model, notes)
     params, tp, lin = _physical(model)
     if E is None:
         E = lin.reduce("paper9").E[[lin.reduce("paper9").states.index(s) for s in PAPER9_STATES], :]

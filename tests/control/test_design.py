@@ -113,3 +113,19 @@ def test_cli_synth(tmp_path, physical_model):
         assert r.exit_code == 2
     r = CliRunner().invoke(synth, [str(mp), "--out", str(tmp_path / "pid.json"), "--baseline", "pid"])
     assert r.exit_code == 0 and ControllerDesign.load(tmp_path / "pid.json").kind == "pid"
+
+
+def test_hover_structure_is_truncated_to_attitude_states():
+    from heliid.model import HelicopterParams, linearize, trim
+
+    p = HelicopterParams.paper()
+    lin = linearize(p, trim(p, height=5.0))
+    hover = lin.reduce("hover").to_model()
+    d = synthesize(hover)
+    assert any("truncated" in n for n in d["notes"])
+    z = lin.reduce("hover")
+    assert d["thrust"]["z_col_m_s2_per_rad"] == pytest.approx(z.B[z.states.index("w"), 3])
+    assert d["thrust"]["source"].startswith("MODEL.json")
+    full = lin.to_model()
+    with pytest.raises(ArtifactError, match="9-state model"):
+        synthesize(full)

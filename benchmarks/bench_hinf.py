@@ -1,0 +1,119 @@
+"""H-infinity synthesis benchmark: accuracy of gamma_opt against independent references, and speed.
+
+Prints
+- gamma_opt relative difference vs the scalar closed forms (PRACTICE.md) and vs SLICOT's output-feedback
+  routine SB10AD on the regularized plant y = x + eps v, extrapolated to eps -> 0 (heliid.control.crosscheck),
+  on random stabilizable systems of 2-20 states (target: <= 1e-6 relative);
+- the synthesis time of the 9-state helicopter design including bisection (target: < 50 ms), and its ratio
+  to python-control's hinfsyn on the regularized plant (one call, the cross-check's unit of work), both
+  measured here;
+- the time to fly a 20-minute hover with each of the three controllers (target: < 10 s in total).
+
+Run: python benchmarks/bench_hinf.py   (the machine may be shared: timings are pessimistic)
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def _random_system(rng, n):
+    m = 1 + n % 3
+    A = rng.standard_normal((n, n))
+    B = rng.standard_normal((n, m))
+    E = rng.standard_normal((n, 2))
+    C = np.vstack([rng.standard_normal((n, n)), np.zeros((m, n))])
+    D = np.vstack([np.zeros((n, m)), np.diag(rng.uniform(0.5, 2.0, m))])
+    return A, B, E, C, D
+
+
+def _best_of(fn, repeat=5):
+    best = np.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def main() -> None:
+    import control
+
+    from heliid.control import hinf_state_feedback, load_controller, synthesize
+    from heliid.control.crosscheck import regularized_plant, scipy_are_gamma, slicot_gamma_extrapolated
+    from heliid.control.design import ATTITUDE_INPUTS, PAPER9_STATES
+    from heliid.control.weights import bryson_weights
+    from heliid.model import HelicopterParams, linearize, trim
+
+    print("== gamma_opt vs closed forms (scalar plants) ==")
+    worst = 0.0
+    for a, b, c, d, e in [(-1, 2, 1, 0.5, 1), (-3, 0.1, 2, 1, 0.7), (0.0, 1, 1, 1, 1), (1.5, 2, 1, 0.5, 1),
+                          (4, -0.3, 0.1, 2, 3), (-0.01, 5, 3, 0.2, -2)]:
+        ref = abs(e) / np.sqrt(b**2 / d**2 + a**2 / c**2) if a < 0 else abs(e) * d / abs(b)
+        g = hinf_state_feedback([[a]], [[b]], [[e]], [[c], [0]], [[0], [d]]).gamma_opt
+        worst = max(worst, abs(g / ref - 1))
+    print(f"worst relative difference: {worst:.2e} (target 1e-6)")
+
+    print("\n== gamma_opt on random stabilizable (mostly unstable) systems vs two independent references ==")
+    print("slicot: SB10AD on y = x + eps v, certified levels, quadratic extrapolation eps -> 0;")
+    print("scipy: solve_continuous_are with indefinite R, certified levels (AB13DD norm < gamma);")
+    print("cert: our design at (1 + 1e-6) gamma_opt has closed-loop norm below that level (our own norm)")
+    print(f"{'n':>3} {'gamma_opt':>14} {'vs slicot':>10} {'vs scipy':>10} {'cert':>5} {'ours (s)':>9} {'refs (s)':>9}")
+    rng = np.random.default_rng(2026)
+    worst_s = worst_c = 0.0
+    for n in (2, 3, 5, 8, 12, 16, 20):
+        A, B, E, C, D = _random_system(rng, n)
+        t0 = time.perf_counter()
+        g = hinf_state_feedback(A, B, E, C, D).gamma_opt
+        t1 = time.perf_counter()
+        ref_s, _ = slicot_gamma_extrapolated(A, B, E, C, D)
+        ref_c = scipy_are_gamma(A, B, E, C, D)
+        t2 = time.perf_counter()
+        near = hinf_state_feedback(A, B, E, C, D, gamma=(1 + 1e-6) * g)
+        cert = near.closed_loop_hinf_norm < near.gamma
+        rs, rc = g / ref_s - 1, g / ref_c - 1
+        worst_s, worst_c = max(worst_s, abs(rs)), max(worst_c, abs(rc))
+        print(f"{n:>3} {g:>14.9g} {rs:>10.2e} {rc:>10.2e} {str(cert):>5} {t1 - t0:>9.4f} {t2 - t1:>9.2f}")
+    print(f"worst |relative difference|: vs slicot {worst_s:.2e}, vs scipy {worst_c:.2e} (target 1e-6; negative = "
+          "ours lower)")
+
+    print("\n== 9-state helicopter design (paper9 at 0.65 m hover) ==")
+    p = HelicopterParams.paper()
+    model = linearize(p, trim(p, height=0.65)).reduce("paper9").to_model()
+    ix = [model.states.index(s) for s in PAPER9_STATES]
+    A = model.A[np.ix_(ix, ix)]
+    B = model.B[ix][:, :3]
+    E = model.E[ix]
+    C, D, _ = bryson_weights(PAPER9_STATES, ATTITUDE_INPUTS)
+    t_ours = _best_of(lambda: hinf_state_feedback(A, B, E, C, D))
+    Bp, Cp, Dp = regularized_plant(A, B, E, C, D, 1e-4)
+    plant = control.ss(A, Bp, Cp, Dp)
+    t_pc = _best_of(lambda: control.hinfsyn(plant, 9, 3), repeat=3)
+    t_full = _best_of(lambda: synthesize(model), repeat=3)
+    print(f"hinf_state_feedback incl. bisection: {1e3 * t_ours:.1f} ms (target < 50 ms)")
+    print(f"python-control hinfsyn, one regularized call: {1e3 * t_pc:.1f} ms; ratio ours/hinfsyn = "
+          f"{t_ours / t_pc:.3f}")
+    print(f"full synthesize() (weights, H-inf, G, observer, discrete form, checks): {1e3 * t_full:.1f} ms")
+
+    print("\n== 20-minute hover, three controllers, compiled closed loop ==")
+    from heliid.sim import simulate
+
+    model5 = linearize(p, trim(p, height=5.0)).reduce("paper9").to_model()
+    total = 0.0
+    for kind in ("hinf_ppc", "lqr", "pid"):
+        ctrl = load_controller(synthesize(model5, kind=kind))
+        simulate(p, "hover", controller=ctrl, duration_s=2.0)  # compile / load caches
+        t = time.perf_counter()
+        r = simulate(p, "hover", controller=ctrl, duration_s=1200.0, seed=1)
+        dt = time.perf_counter() - t
+        total += dt
+        tr = r.tables["truth"]
+        print(f"{kind:>9}: {dt:.2f} s for 1200 s flown, failed={r.failed}, "
+              f"max horizontal error {np.hypot(tr['pos_n'], tr['pos_e']).max():.3f} m")
+    print(f"total {total:.2f} s (target < 10 s)")
+
+
+if __name__ == "__main__":
+    main()
