@@ -32,11 +32,29 @@ def _import(path: Path, out: Path):
     return read_flight(out)
 
 
+_CACHE: dict[Path, tuple] = {}
+
+
+def _imported(path: Path, tmp_path_factory):
+    if path not in _CACHE:
+        out = tmp_path_factory.mktemp("flights") / path.stem
+        _CACHE[path] = (path, out, _import(path, out))
+    return _CACHE[path]
+
+
 @pytest.fixture(scope="module", params=FILES, ids=[p.name for p in FILES])
 def imported(request, tmp_path_factory):
-    out = tmp_path_factory.mktemp("flights") / request.param.stem
-    flight = _import(request.param, out)
-    return request.param, out, flight
+    return _imported(request.param, tmp_path_factory)
+
+
+@pytest.fixture(scope="module", params=ULOGS, ids=[p.name for p in ULOGS])
+def imported_ulog(request, tmp_path_factory):
+    return _imported(request.param, tmp_path_factory)
+
+
+@pytest.fixture(scope="module", params=BINS, ids=[p.name for p in BINS])
+def imported_bin(request, tmp_path_factory):
+    return _imported(request.param, tmp_path_factory)
 
 
 def test_flight_folder_has_canonical_tables(imported):
@@ -53,10 +71,8 @@ def test_flight_folder_has_canonical_tables(imported):
     assert side["meta"]["source"]["sha256"] and side["meta"]["source"]["bytes_read"] > 0
 
 
-def test_ulog_attitude_equals_pyulogs_own_euler_angles(imported):
-    path, out, flight = imported
-    if path.suffix != ".ulg":
-        pytest.skip("ULog only")
+def test_ulog_attitude_equals_pyulogs_own_euler_angles(imported_ulog):
+    path, out, flight = imported_ulog
     from pyulog import ULog
     from pyulog.px4 import PX4ULog
 
@@ -74,10 +90,8 @@ def test_ulog_attitude_equals_pyulogs_own_euler_angles(imported):
     assert np.abs(dpsi).max() < 2e-6
 
 
-def test_ulog_rates_and_position_equal_pyulog(imported):
-    path, out, flight = imported
-    if path.suffix != ".ulg":
-        pytest.skip("ULog only")
+def test_ulog_rates_and_position_equal_pyulog(imported_ulog):
+    path, out, flight = imported_ulog
     from pyulog import ULog
 
     with contextlib.redirect_stdout(io.StringIO()):
@@ -90,10 +104,8 @@ def test_ulog_rates_and_position_equal_pyulog(imported):
     np.testing.assert_array_equal(flight.tables["height"]["height"], -lp["z"].astype(np.float64))
 
 
-def test_dataflash_attitude_and_ekf_equal_pymavlink(imported):
-    path, out, flight = imported
-    if path.suffix != ".bin":
-        pytest.skip("DataFlash only")
+def test_dataflash_attitude_and_ekf_equal_pymavlink(imported_bin):
+    path, out, flight = imported_bin
     from test_dataflash import pymavlink_parse
 
     ref = pymavlink_parse(path)
@@ -110,10 +122,10 @@ def test_dataflash_attitude_and_ekf_equal_pymavlink(imported):
     assert [s["mode"] for s in modes] == ["MANUAL"] * len(ref["MODE"]["Mode"])
 
 
-def test_truncated_dataflash_import_reports_the_cut(imported):
-    path, out, flight = imported
-    if path.name != "arduplane_truncated_64k.bin":
-        pytest.skip("the truncated log only")
+@pytest.mark.skipif(not (REAL / "dataflash" / "arduplane_truncated_64k.bin").exists(),
+                    reason="arduplane_truncated_64k.bin not in ../shared/data/real-logs/dataflash")
+def test_truncated_dataflash_import_reports_the_cut(tmp_path_factory):
+    path, out, flight = _imported(REAL / "dataflash" / "arduplane_truncated_64k.bin", tmp_path_factory)
     side = json.loads((out / "flight.json").read_text())
     assert side["meta"]["source"]["bytes_read"] < side["meta"]["source"]["size_bytes"]
     assert any("truncated" in q["message"] for q in side["quality"]), side["quality"]
