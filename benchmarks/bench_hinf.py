@@ -60,13 +60,17 @@ def main() -> None:
     print("slicot: SB10AD on y = x + eps v, certified levels, quadratic extrapolation eps -> 0;")
     print("scipy: solve_continuous_are with indefinite R, certified levels (AB13DD norm < gamma);")
     print("cert: our design at (1 + 1e-6) gamma_opt has closed-loop norm below that level (our own norm)")
-    print(f"{'n':>3} {'gamma_opt':>14} {'vs slicot':>10} {'vs scipy':>10} {'cert':>5} {'ours (s)':>9} {'refs (s)':>9}")
+    print("cond(P): condition number of P at gamma_opt (>= 1e9: a singular optimum, P -> inf as gamma -> gamma_opt,")
+    print("         approached only with unbounded gain; every method's last digits are then numerical noise)")
+    print(f"{'n':>3} {'gamma_opt':>14} {'vs slicot':>10} {'vs scipy':>10} {'cert':>5} {'cond(P)':>8} {'ours (s)':>9} "
+          f"{'refs (s)':>9}")
     rng = np.random.default_rng(2026)
     worst_s = worst_c = 0.0
     for n in (2, 3, 5, 8, 12, 16, 20):
         A, B, E, C, D = _random_system(rng, n)
         t0 = time.perf_counter()
-        g = hinf_state_feedback(A, B, E, C, D).gamma_opt
+        res = hinf_state_feedback(A, B, E, C, D)
+        g = res.gamma_opt
         t1 = time.perf_counter()
         ref_s, _ = slicot_gamma_extrapolated(A, B, E, C, D)
         ref_c = scipy_are_gamma(A, B, E, C, D)
@@ -75,7 +79,9 @@ def main() -> None:
         cert = near.closed_loop_hinf_norm < near.gamma
         rs, rc = g / ref_s - 1, g / ref_c - 1
         worst_s, worst_c = max(worst_s, abs(rs)), max(worst_c, abs(rc))
-        print(f"{n:>3} {g:>14.9g} {rs:>10.2e} {rc:>10.2e} {str(cert):>5} {t1 - t0:>9.4f} {t2 - t1:>9.2f}")
+        condp = np.linalg.cond(hinf_state_feedback(A, B, E, C, D, gamma=g).P)
+        print(f"{n:>3} {g:>14.9g} {rs:>10.2e} {rc:>10.2e} {str(cert):>5} {condp:>8.1e} {t1 - t0:>9.4f} "
+              f"{t2 - t1:>9.2f}")
     print(f"worst |relative difference|: vs slicot {worst_s:.2e}, vs scipy {worst_c:.2e} (target 1e-6; negative = "
           "ours lower)")
 
@@ -88,7 +94,7 @@ def main() -> None:
     E = model.E[ix]
     C, D, _ = bryson_weights(PAPER9_STATES, ATTITUDE_INPUTS)
     t_ours = _best_of(lambda: hinf_state_feedback(A, B, E, C, D))
-    Bp, Cp, Dp = regularized_plant(A, B, E, C, D, 1e-4)
+    Bp, Cp, Dp = regularized_plant(A, B, E, C, D, 1e-2)  # SB10AD rejects eps = 1e-4 here (its rank test)
     plant = control.ss(A, Bp, Cp, Dp)
     t_pc = _best_of(lambda: control.hinfsyn(plant, 9, 3), repeat=3)
     t_full = _best_of(lambda: synthesize(model), repeat=3)
