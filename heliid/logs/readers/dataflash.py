@@ -161,6 +161,17 @@ def _walk(buf, out_pos, out_type, out_ver, events):
     return info
 
 
+@njit(cache=True)
+def _gather(buf, pos, length):
+    """Copy the records starting at ``pos`` (each ``length`` bytes, all inside ``buf``) into one 2-D array."""
+    out = np.empty((pos.size, length), dtype=np.uint8)
+    for i in range(pos.size):
+        p = pos[i]
+        for j in range(length):
+            out[i, j] = buf[p + j]
+    return out
+
+
 def _decode_str(b: bytes, raw: bool = False) -> Any:
     cut = b.split(b"\x00", 1)[0]
     if raw:
@@ -211,7 +222,7 @@ class _Format:
 def _unpack_fmt_records(buf: np.ndarray, pos: np.ndarray) -> list[tuple[int, int, str, str, list[str]]]:
     dt = np.dtype([("_hdr", "V3"), ("Type", "u1"), ("Length", "u1"), ("Name", "S4"), ("Format", "S16"),
                    ("Columns", "S64")])
-    rec = buf[pos[:, None] + np.arange(FMT_LEN)].view(dt).reshape(-1)
+    rec = _gather(buf, pos, FMT_LEN).view(dt).reshape(-1)
     out = []
     for r in rec.tolist():
         name = _decode_str(r[3])
@@ -315,7 +326,7 @@ def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
     # Decode every type into columns (merging versions of the same name and identical layout).
     decoded: dict[str, list[tuple[_Format, dict[str, np.ndarray]]]] = {}
     for fmt, sel in groups:
-        rec = buf[pos[sel][:, None] + np.arange(fmt.length)].view(fmt.dtype).reshape(-1)
+        rec = _gather(buf, pos[sel], fmt.length).view(fmt.dtype).reshape(-1)
         decoded.setdefault(fmt.name, []).append((fmt, _columns(fmt, rec)))
 
     tables: dict[str, dict[str, np.ndarray]] = {}
