@@ -332,6 +332,13 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
         # pinv of a singular information matrix hides an unidentifiable direction: a zero variance is none
         d = np.diag(cov).copy()
         d[d <= 1e-30 * max(float(np.max(np.abs(cov))), 1e-300)] = np.inf
+        if len(d) > 1 and np.all(np.isfinite(d)):
+            # ... and so does a (near-)singular correlation matrix: collinear entries. The one with the
+            # largest share of the degenerate direction gets an infinite bound (and is held)
+            s = np.sqrt(d)
+            lam, vec = np.linalg.eigh(cov / np.outer(s, s))
+            if lam[0] < 1e-9:
+                d[int(np.argmax(np.abs(vec[:, 0])))] = np.inf
         cov[np.diag_indices_from(cov)] = d
         return res.theta, cov, res
 
