@@ -71,14 +71,15 @@ def _full_response(lin, outputs, w):
     return C[None] @ X
 
 
-def accuracy_one(name, params, flights, lin, prior, prior_lin):
+def accuracy_one(name, params, flights, lin, prior, prior_lin, reduce=True):
     from heliid.ident.structures import get_structure
 
     truth_s = get_structure(name, linear=lin, params=params)
     truth = {q.name: q.value for q in truth_s.params}
     t0 = time.perf_counter()
-    res = identify_freq(flights, name, params=prior, linear=prior_lin, truth=truth)
-    print(f"-- {name}: identify_freq {time.perf_counter() - t0:.1f} s, J_ave = {res.fit.J_ave:.1f} (target <= 50)")
+    res = identify_freq(flights, name, params=prior, linear=prior_lin, truth=truth, reduce=reduce)
+    print(f"-- {name}: identify_freq {time.perf_counter() - t0:.1f} s, J_ave = {res.fit.J_ave:.1f} (target <= 50)"
+          + ("" if reduce else "  [no structure reduction: every default-free parameter is reported]"))
     for k, v in res.fit.cost.items():
         print(f"    J {k:16s} {v:7.1f}")
     unseen = res.model.extra["provenance"]["settings"].get("fixed_unseen")
@@ -150,10 +151,10 @@ def accuracy():
     prior = params.replace(k_beta=params.k_beta * 1.4, lock_number=params.lock_number * 1.25,
                            k_lat=params.k_lat * 0.85, k_lon=params.k_lon * 1.1)
     prior_lin = linearize(prior, trim(prior, height=5.0))
-    out = {}
-    for name in ("paper9", "hover"):
-        out[name] = accuracy_one(name, params, flights, lin, prior, prior_lin)
-    return out
+    # hover without the automatic reduction: its ~26 free parameters make each reduction step a full refit
+    # (minutes on the shared machine); the unreduced table shows which parameters the data determine
+    return {"paper9": accuracy_one("paper9", params, flights, lin, prior, prior_lin),
+            "hover": accuracy_one("hover", params, flights, lin, prior, prior_lin, reduce=False)}
 
 
 def _speed_data(minutes=20.0, fs=200.0, seed=0):
@@ -240,6 +241,7 @@ def speed():
 
 
 if __name__ == "__main__":
+    print("command: python benchmarks/bench_ident_freq.py", flush=True)
     speed()
     try:
         accuracy()
