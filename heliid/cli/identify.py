@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 from pathlib import Path
 
 import click
@@ -56,6 +57,13 @@ def identify(flights, method, structure, out, segments, pairs, free, params_file
              fig_format, model_path):
     """Identify a linear model from sweep flights and write MODEL.json."""
     if method != "freq":
+        # `heliid identify --method verify MODEL.json FLIGHT`: a .json file among the positionals is the model
+        models = [f for f in flights if str(f).lower().endswith(".json") and os.path.isfile(f)]
+        if models and method in ("verify", "gust"):
+            if model_path is not None or len(models) > 1:
+                raise HeliidError("give the model once: as --model or as one MODEL.json argument, not both")
+            model_path = models[0]
+            flights = tuple(f for f in flights if f != model_path)
         kwargs = dict(flights=flights, structure=structure, out=out, segments=segments, pairs=pairs, free=free,
                       params_file=params_file, w_max=w_max, w_min=w_min, no_reduce=no_reduce, plots=plots,
                       fig_format=fig_format, model_path=model_path)

@@ -38,6 +38,17 @@ def test_verify_happy_path_writes_png(setup):
     assert (d / "figs" / "verify_doublet.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_verify_model_as_positional_argument(setup):
+    """The issue's form: heliid identify --method verify MODEL.json FLIGHT."""
+    d = setup
+    r = CliRunner().invoke(cli, ["identify", "--method", "verify", str(d / "MODEL.json"), str(d / "doublet")])
+    assert r.exit_code == 0, r.output
+    assert "TIC" in r.output
+    r = CliRunner().invoke(cli, ["identify", "--method", "verify", str(d / "MODEL.json"), str(d / "doublet"),
+                                 "--model", str(d / "MODEL.json")])
+    assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1
+
+
 def test_verify_without_model_is_one_line_exit_2(setup):
     r = CliRunner().invoke(cli, ["identify", str(setup / "doublet"), "--method", "verify"])
     assert r.exit_code == 2
