@@ -188,8 +188,19 @@ def _strings(arr: np.ndarray, raw: bool = False) -> np.ndarray:
         full = arr.view(np.dtype((np.void, arr.dtype.itemsize)))
         return np.array([bytes(v) for v in full], dtype=object)
     uniq, inv = np.unique(arr, return_inverse=True)
-    dec = np.array([_decode_str(bytes(u)) for u in uniq], dtype=object)
-    return dec[inv.reshape(-1)]
+    return _decode_many(uniq)[inv.reshape(-1)]
+
+
+def _decode_many(uniq: np.ndarray) -> np.ndarray:
+    """Fixed-width bytes -> str objects: vectorised UTF-8, per element where that fails or a NUL is inside."""
+    try:
+        out = np.strings.decode(uniq, "utf-8").astype(object)
+    except UnicodeDecodeError:
+        return np.array([_decode_str(bytes(u)) for u in uniq], dtype=object)
+    for i, text in enumerate(out.tolist()):
+        if "\x00" in text:  # trailing NULs are stripped by numpy; cut at an embedded one, like pymavlink
+            out[i] = text.split("\x00", 1)[0]
+    return out
 
 
 class _Format:
@@ -223,12 +234,9 @@ def _unpack_fmt_records(buf: np.ndarray, pos: np.ndarray) -> list[tuple[int, int
     dt = np.dtype([("_hdr", "V3"), ("Type", "u1"), ("Length", "u1"), ("Name", "S4"), ("Format", "S16"),
                    ("Columns", "S64")])
     rec = _gather(buf, pos, FMT_LEN).view(dt).reshape(-1)
-    out = []
-    for r in rec.tolist():
-        name = _decode_str(r[3])
-        cols = _decode_str(r[5])
-        out.append((int(r[1]), int(r[2]), name, _decode_str(r[4]), cols.split(",") if cols else []))
-    return out
+    names, fmts, cols = (_decode_many(rec[k]).tolist() for k in ("Name", "Format", "Columns"))
+    return [(t, ln, n, f, c.split(",") if c else [])
+            for t, ln, n, f, c in zip(rec["Type"].tolist(), rec["Length"].tolist(), names, fmts, cols)]
 
 
 def _columns(fmt: _Format, rec: np.ndarray) -> dict[str, np.ndarray]:
