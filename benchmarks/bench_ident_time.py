@@ -11,18 +11,27 @@ physical (un-identified) model for verification, and a single nonlinear simulati
 flight for its timing.
 
 Run: python benchmarks/bench_ident_time.py   (about 3-5 minutes on a shared 2-core machine)
+     python benchmarks/bench_ident_time.py --gust   (the E' part only)
 """
 
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 
 import numpy as np
 
 from heliid.ident.greybox import GreyBox
 from heliid.ident.ground_effect import fit_ground_effect
-from heliid.ident.gust import body_wind, default_free, fit_e_frequency, fit_e_time, relative_frobenius
+from heliid.ident.gust import (
+    body_wind,
+    default_free,
+    fit_e_frequency,
+    fit_e_time,
+    relative_frobenius,
+    wind_excitation,
+)
 from heliid.ident.structures import get_structure
 from heliid.ident.time import OutputError
 from heliid.ident.verify import flight_table, verify
@@ -49,20 +58,34 @@ def gust_flight(seed: int, T: float, kind: str, toward: float, peak: float):
     return r.to_flight()
 
 
-def bench_gust(model, E_true, peak: float) -> None:
-    fl = [gust_flight(11, 150.0, "steps", 90.0, peak), gust_flight(12, 150.0, "sweep", 0.0, peak)]
+GUST_DESIGNS = {
+    # the paper's fan: steps blowing across the nose (side wind), plus a speed sweep along it
+    "steps across + sweep along the nose": (("steps", 90.0), ("sweep", 0.0)),
+    # design advice: both flights sweep the fan along the nose. The side wind then stays near zero (light
+    # turbulence only): E[r,v_wind] (tail rotor) is 25 % steeper at 2-3 m/s of side wind than in hover
+    "two sweeps along the nose": (("sweep", 0.0), ("sweep", 0.0)),
+}
+
+
+def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep along the nose") -> None:
+    (k1, d1), (k2, d2) = GUST_DESIGNS[design]
+    fl = [gust_flight(11, 150.0, k1, d1, peak), gust_flight(12, 150.0, k2, d2, peak)]
     hold = gust_flight(13, 100.0, "steps", 45.0, peak)
-    tabs = [body_wind(flight_table(f), relative=True) for f in fl]
     u0 = model.trim["u"]
+    absolute = [body_wind(flight_table(f)) for f in fl]
+    ex = wind_excitation(absolute, model.inputs)  # on the measured wind, conditioned on the controls
+    tabs = [body_wind(flight_table(f), relative=True) for f in fl]
     tabs = [t.assign(**{i: t[i] - u0[i] for i in model.inputs}) for t in tabs]
     rows = [model.outputs.index(o) for o in model.outputs]
     C, D = model.C[rows], model.D[rows]
     free = default_free(model.states, E_true)
+    # held entries are held at 0 here (E_hold=None), not at the truth: a held entry counts as its full error
     t0 = time.perf_counter()
-    ft = fit_e_time(model.A, model.B, C, D, tabs, model.inputs, model.outputs, model.states, free)
+    ft = fit_e_time(model.A, model.B, C, D, tabs, model.inputs, model.outputs, model.states, free, excitation=ex)
     t_time = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ff = fit_e_frequency(model.A, model.B, C, D, tabs, model.inputs, model.outputs, model.states, free, E_hold=None)
+    ff = fit_e_frequency(model.A, model.B, C, D, tabs, model.inputs, model.outputs, model.states, free, E_hold=None,
+                         excitation=ex)
     t_freq = time.perf_counter() - t0
     from heliid.ident.gust import _with_wind_model  # same module family: the prediction model with [B E]
 
@@ -70,12 +93,14 @@ def bench_gust(model, E_true, peak: float) -> None:
     tic = {}
     for name, E in (("time", ft.E), ("frequency", ff.E), ("physical E'", E_true), ("E' = 0", 0 * E_true)):
         tic[name] = verify(_with_wind_model(model, E), hdf, window_s=10.0, hold="linear", rate_hz=None).tic_mean
-    print(f"\n[1] E' from 300 s of gust-injection flight (fan peak {peak:g} m/s + light Dryden), A, B held")
-    print(f"    time-domain LS   : rel. Frobenius error {100 * relative_frobenius(ft.E, E_true):6.1f} %  "
-          f"(target <= 15 %)  [{t_time:.1f} s]")
-    held = ff.details.get("held_cr_above_limit", []) + [f"column {c}" for c in ff.details.get("not_identified", [])]
-    print(f"    frequency (FRF)  : rel. Frobenius error {100 * relative_frobenius(ff.E, E_true):6.1f} %  "
-          f"(target <= 15 %)  [{t_freq:.1f} s]; entries not identified (held at 0): {', '.join(held) or 'none'}")
+    print(f"\n[1] E' from 300 s of gust-injection flight ({design}, fan peak {peak:g} m/s + light Dryden), A, B held")
+    print("    excitation (measured body wind, rms below 2 Hz conditioned on the controls): "
+          + ", ".join(f"{c} {v['rms_conditioned_m_s']:.2f} m/s{'' if v['excited'] else ' (not excited)'}"
+                      for c, v in ex.items()))
+    for f, t_s in ((ft, t_time), (ff, t_freq)):
+        label = "time-domain LS " if f.method == "time" else "frequency (FRF)"
+        print(f"    {label}: rel. Frobenius error {100 * relative_frobenius(f.E, E_true):6.1f} %  (target <= 15 %)  "
+              f"[{t_s:.1f} s]; held at 0: {', '.join(f'{k} ({v[6:]})' for k, v in f.held.items()) or 'none'}")
     for i, j in free:
         print(f"      E[{model.states[i]:>7},{['u', 'v', 'w'][j]}_wind] truth {E_true[i, j]:+.4f}  time "
               f"{ft.E[i, j]:+.4f} +- {ft.cr[i, j]:.4f}  freq {ff.E[i, j]:+.4f} +- {ff.cr[i, j]:.4f}")
@@ -85,9 +110,10 @@ def bench_gust(model, E_true, peak: float) -> None:
     # The same linearize() at a steady wind of half the fan peak shows what slope the gusts average over.
     E_mid = linearize(P, trim(P, height=5.0, wind_ned=(0.0, peak / 2, 0.0))).reduce("paper9").E
     err_mid = 100 * np.linalg.norm(ft.E[:, 1] - E_mid[:, 1]) / np.linalg.norm(E_mid[:, 1])
+    err_0 = 100 * np.linalg.norm(ft.E[:, 1] - E_true[:, 1]) / np.linalg.norm(E_true[:, 1])
     print(f"    for reference, linearize() in a steady {peak / 2:g} m/s side wind: E[p,v] {E_mid[2, 1]:+.4f}, "
           f"E[r,v] {E_mid[6, 1]:+.4f} (zero wind: {E_true[2, 1]:+.4f}, {E_true[6, 1]:+.4f}); time-domain E' "
-          f"v-column error against it: {err_mid:.1f} %")
+          f"v-column error against it: {err_mid:.1f} % (against zero wind: {err_0:.1f} %)")
 
 
 def bench_gust_hover(peak: float = 1.5) -> None:
@@ -100,7 +126,8 @@ def bench_gust_hover(peak: float = 1.5) -> None:
     res = identify_gust(linh.to_model(), fl, E_physical=linh.E, methods=("time",))
     f = res.fits["time"]
     print(f"\n[1b] E' of the 12-state hover model, time method, same 300 s ({peak:g} m/s fan): rel. Frobenius "
-          f"error {100 * relative_frobenius(f.E, linh.E):.1f} % [{time.perf_counter() - t0:.1f} s]")
+          f"error {100 * relative_frobenius(f.E, linh.E):.1f} % [{time.perf_counter() - t0:.1f} s]; held (at the "
+          f"physical = true value, so they flatter this figure): {', '.join(f.held) or 'none'}")
 
 
 def bench_greybox() -> None:
@@ -180,7 +207,11 @@ def main() -> None:
     model = lin9.to_model()  # A, B held: the physical linearization stands in for identified values here
     for peak in (3.0, 1.5):
         bench_gust(model, lin9.E, peak)
+    bench_gust(model, lin9.E, 3.0, "two sweeps along the nose")
     bench_gust_hover()
+    if "--gust" in sys.argv:  # the E' part only
+        print(f"\ntotal {time.perf_counter() - t_all:.0f} s")
+        return
     bench_greybox()
     bench_verify(lin9, tp)
     print(f"\ntotal {time.perf_counter() - t_all:.0f} s")

@@ -356,12 +356,14 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
                     w_max_rad_s: float = 12.0, coherence_min: float = 0.6, n_freq: int = 80,
                     E_hold: np.ndarray | None = None, eps_floor: float = 0.0,
                     cr_max_percent: float = 50.0, excitation: dict[str, dict[str, Any]] | None = None,
-                    bound_factor: float = 10.0, min_points: int = 3) -> GustFit:
+                    bound_factor: float = 10.0, min_points: int = 5) -> GustFit:
     """Frequency-domain estimate of E' with A held: fit of the conditioned wind-to-output FRFs.
 
     A wind component not excited (``excitation``) or with no output pair of at least ``min_points``
     coherent points (e.g. vertical wind in a horizontal fan test) is not identified: its entries are held
-    at ``E_hold`` (the physical E', or 0) with NaN bounds. CR and plausibility holds as in the time method.
+    at ``E_hold`` (the physical E', or 0) with NaN bounds. So is an entry whose own state is measured
+    when that output has fewer than ``min_points`` coherent points for the wind component. CR and
+    plausibility holds as in the time method.
     """
     from heliid.ident.frf import compute_frfs
 
@@ -392,6 +394,19 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
     bound = _bound(E_hold, bound_factor)
     for j in range(3):
         cols = [e for e in free if e[1] == j and _name(states, e) not in held]
+        if not cols:
+            continue
+        n_ok = [int(np.sum((frf.coherence[:, o, m + j] >= coherence_min) & np.isfinite(frf.response[:, o, m + j])))
+                 for o in range(len(outputs))]
+        for e in cols:
+            # an entry whose own state is measured must show in that output: otherwise it would be fitted
+            # only through weak cross-couplings in A (measured: E[r,v_wind] +2.8 against -1.3 from p alone)
+            own = [o for o in range(len(outputs)) if C[o, e[0]] != 0]
+            if own and max(n_ok[o] for o in own) < min_points:
+                held[_name(states, e)] = (f"held: not identified ({'/'.join(outputs[o] for o in own)} has "
+                                          f"{max(n_ok[o] for o in own)} points of coherence >= {coherence_min:g} "
+                                          f"for {WIND_BODY[j]})")
+        cols = [e for e in cols if _name(states, e) not in held]
         if not cols:
             continue
         rows_X, rows_z, rows_s = [], [], []
