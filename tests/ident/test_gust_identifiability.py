@@ -166,3 +166,13 @@ def test_simulator_side_fan_holds_u_w_and_fits_v_column():
     r_i = st.index("r")
     assert abs(fit.E[r_i, 1] / lin.E[r_i, 1] - 1) < 0.10
     assert relative_frobenius(fit.E, lin.E) < relative_frobenius(E_phys, lin.E)
+
+
+def test_frequency_entry_of_a_measured_state_needs_its_own_output(side):
+    """With coherence demanded that only 3 p/v_wind points reach (fewer than 5), E[p,v_wind] is not fitted from
+    cross-couplings: it is held (at the physical value), and said so."""
+    ex = wind_excitation(side, INPUTS)
+    fit = fit_e_frequency(A, B, C, np.zeros((2, 1)), side, INPUTS, OUTPUTS, STATES, V_ENTRIES, E_hold=E_PHYS,
+                          excitation=ex, coherence_min=0.9955)  # 3 points reach it
+    assert fit.held["E[p,v_wind]"].startswith("held: not identified (p has")
+    assert fit.E[1, 1] == E_PHYS[1, 1]
