@@ -50,12 +50,15 @@ import json, os, sys, time, numpy as np
 from heliid.logs import read_onboard
 path, repeat = sys.argv[1], int(sys.argv[2])
 size = os.path.getsize(path)
-t_read, t_raw = [], []
+t_read, t_raw, c_read, c_raw = [], [], [], []
 for _ in range(repeat):
-    t0 = time.perf_counter(); raw = np.fromfile(path, dtype=np.uint8); t_raw.append(time.perf_counter() - t0); del raw
-    t0 = time.perf_counter(); log = read_onboard(path); t_read.append(time.perf_counter() - t0)
+    c0, t0 = time.process_time(), time.perf_counter(); raw = np.fromfile(path, dtype=np.uint8)
+    t_raw.append(time.perf_counter() - t0); c_raw.append(time.process_time() - c0); del raw
+    c0, t0 = time.process_time(), time.perf_counter(); log = read_onboard(path)
+    t_read.append(time.perf_counter() - t0); c_read.append(time.process_time() - c0)
     rows = sum(len(df) for df in log.tables.values()); del log
-print(json.dumps({"size": size, "read_s": t_read, "raw_s": t_raw, "rows": rows}))
+print(json.dumps({"size": size, "read_s": t_read, "raw_s": t_raw, "read_cpu_s": c_read, "raw_cpu_s": c_raw,
+                  "rows": rows}))
 """
 
 MEMORY = """
@@ -89,6 +92,7 @@ def main() -> None:
     ap.add_argument("--size-gb", type=float, default=1.0)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--tmp", default=None, help="folder for the generated log (default: system temp)")
+    ap.add_argument("--no-memory", action="store_true", help="skip the memory measurements (read speed only)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="heliid-bench-", dir=args.tmp) as d:
         log = Path(d) / "big.hlog"
@@ -107,12 +111,17 @@ def main() -> None:
             f"read_onboard: best {size / best / 1e6:.0f} MB/s ({best:.2f} s), median {size / med / 1e6:.0f} MB/s, "
             f"{r['rows'] / best / 1e6:.1f} M rows/s  [target >= 300 MB/s: {verdict}]"
         )
+        cpu, raw_cpu = min(r["read_cpu_s"]), min(r["raw_cpu_s"])
+        print(
+            f"  CPU time (user+sys of the reader, robust to a shared machine): {size / cpu / 1e6:.0f} MB/s per CPU "
+            f"second; np.fromfile {size / raw_cpu / 1e6:.0f} MB/s per CPU second"
+        )
         print(
             f"baseline np.fromfile (bytes only, no decoding): best {size / raw_best / 1e6:.0f} MB/s; "
             f"read_onboard / fromfile time ratio {best / raw_best:.2f}"
         )
 
-        for what in ("read", "import"):
+        for what in () if args.no_memory else ("read", "import"):
             m = json.loads(_child(MEMORY, what, str(log), str(Path(d) / "flight")))
             tables = sum(m["tables_bytes"].values())
             peak = (m["peak_kb"] - m["before_kb"]) * 1024
