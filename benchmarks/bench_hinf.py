@@ -19,9 +19,11 @@ import time
 import numpy as np
 
 
-def _random_system(rng, n):
+def _random_system(rng, n, stable=False):
     m = 1 + n % 3
     A = rng.standard_normal((n, n))
+    if stable:
+        A -= (np.max(np.linalg.eigvals(A).real) + 0.3) * np.eye(n)
     B = rng.standard_normal((n, m))
     E = rng.standard_normal((n, 2))
     C = np.vstack([rng.standard_normal((n, n)), np.zeros((m, n))])
@@ -36,6 +38,38 @@ def _best_of(fn, repeat=5):
         fn()
         best = min(best, time.perf_counter() - t)
     return best
+
+
+def _reference_table(stable, hinf_state_feedback, slicot_gamma_extrapolated, scipy_are_gamma):
+    kind = "stable" if stable else "stabilizable (mostly unstable)"
+    print(f"\n== gamma_opt on random {kind} systems vs two independent references ==")
+    print("slicot: SB10AD on y = x + eps v, certified levels, quadratic extrapolation eps -> 0;")
+    print("scipy: solve_continuous_are with indefinite R, certified levels (AB13DD norm < gamma);")
+    print("cert: our design at (1 + 1e-6) gamma_opt has closed-loop norm below that level (our own norm)")
+    print("cond(P): condition number of P at gamma_opt (>= 1e9: a singular optimum, P -> inf as gamma -> gamma_opt,")
+    print("         approached only with unbounded gain; every method's last digits are then numerical noise)")
+    print(f"{'n':>3} {'gamma_opt':>14} {'vs slicot':>10} {'vs scipy':>10} {'cert':>5} {'cond(P)':>8} {'ours (s)':>9} "
+          f"{'refs (s)':>9}")
+    rng = np.random.default_rng(2026)
+    worst_s = worst_c = 0.0
+    for n in (2, 3, 5, 8, 12, 16, 20):
+        A, B, E, C, D = _random_system(rng, n, stable)
+        t0 = time.perf_counter()
+        res = hinf_state_feedback(A, B, E, C, D)
+        g = res.gamma_opt
+        t1 = time.perf_counter()
+        ref_s, _ = slicot_gamma_extrapolated(A, B, E, C, D)
+        ref_c = scipy_are_gamma(A, B, E, C, D)
+        t2 = time.perf_counter()
+        near = hinf_state_feedback(A, B, E, C, D, gamma=(1 + 1e-6) * g)
+        cert = near.closed_loop_hinf_norm < near.gamma
+        rs, rc = g / ref_s - 1, g / ref_c - 1
+        worst_s, worst_c = max(worst_s, abs(rs)), max(worst_c, abs(rc))
+        condp = np.linalg.cond(hinf_state_feedback(A, B, E, C, D, gamma=g).P)
+        print(f"{n:>3} {g:>14.9g} {rs:>10.2e} {rc:>10.2e} {str(cert):>5} {condp:>8.1e} {t1 - t0:>9.4f} "
+              f"{t2 - t1:>9.2f}")
+    print(f"worst |relative difference|: vs slicot {worst_s:.2e}, vs scipy {worst_c:.2e} (target 1e-6; negative = "
+          "ours lower)")
 
 
 def main() -> None:
@@ -56,34 +90,8 @@ def main() -> None:
         worst = max(worst, abs(g / ref - 1))
     print(f"worst relative difference: {worst:.2e} (target 1e-6)")
 
-    print("\n== gamma_opt on random stabilizable (mostly unstable) systems vs two independent references ==")
-    print("slicot: SB10AD on y = x + eps v, certified levels, quadratic extrapolation eps -> 0;")
-    print("scipy: solve_continuous_are with indefinite R, certified levels (AB13DD norm < gamma);")
-    print("cert: our design at (1 + 1e-6) gamma_opt has closed-loop norm below that level (our own norm)")
-    print("cond(P): condition number of P at gamma_opt (>= 1e9: a singular optimum, P -> inf as gamma -> gamma_opt,")
-    print("         approached only with unbounded gain; every method's last digits are then numerical noise)")
-    print(f"{'n':>3} {'gamma_opt':>14} {'vs slicot':>10} {'vs scipy':>10} {'cert':>5} {'cond(P)':>8} {'ours (s)':>9} "
-          f"{'refs (s)':>9}")
-    rng = np.random.default_rng(2026)
-    worst_s = worst_c = 0.0
-    for n in (2, 3, 5, 8, 12, 16, 20):
-        A, B, E, C, D = _random_system(rng, n)
-        t0 = time.perf_counter()
-        res = hinf_state_feedback(A, B, E, C, D)
-        g = res.gamma_opt
-        t1 = time.perf_counter()
-        ref_s, _ = slicot_gamma_extrapolated(A, B, E, C, D)
-        ref_c = scipy_are_gamma(A, B, E, C, D)
-        t2 = time.perf_counter()
-        near = hinf_state_feedback(A, B, E, C, D, gamma=(1 + 1e-6) * g)
-        cert = near.closed_loop_hinf_norm < near.gamma
-        rs, rc = g / ref_s - 1, g / ref_c - 1
-        worst_s, worst_c = max(worst_s, abs(rs)), max(worst_c, abs(rc))
-        condp = np.linalg.cond(hinf_state_feedback(A, B, E, C, D, gamma=g).P)
-        print(f"{n:>3} {g:>14.9g} {rs:>10.2e} {rc:>10.2e} {str(cert):>5} {condp:>8.1e} {t1 - t0:>9.4f} "
-              f"{t2 - t1:>9.2f}")
-    print(f"worst |relative difference|: vs slicot {worst_s:.2e}, vs scipy {worst_c:.2e} (target 1e-6; negative = "
-          "ours lower)")
+    for stable in (False, True):
+        _reference_table(stable, hinf_state_feedback, slicot_gamma_extrapolated, scipy_are_gamma)
 
     print("\n== 9-state helicopter design (paper9 at 0.65 m hover) ==")
     p = HelicopterParams.paper()
@@ -94,12 +102,14 @@ def main() -> None:
     E = model.E[ix]
     C, D, _ = bryson_weights(PAPER9_STATES, ATTITUDE_INPUTS)
     t_ours = _best_of(lambda: hinf_state_feedback(A, B, E, C, D))
-    Bp, Cp, Dp = regularized_plant(A, B, E, C, D, 1e-2)  # SB10AD rejects eps = 1e-4 here (its rank test)
+    # SB10AD's assumption A4 needs process noise on every state here (E does not reach psi or yaw_int):
+    # the timing plant gets w' = [E, eps I] as well as y = x + eps v
+    Bp, Cp, Dp = regularized_plant(A, np.hstack([B]), np.hstack([E, 1e-3 * np.eye(9)]), C, D, 1e-3)
     plant = control.ss(A, Bp, Cp, Dp)
-    t_pc = _best_of(lambda: control.hinfsyn(plant, 9, 3), repeat=3)
+    t_pc = _best_of(lambda: control.hinfsyn(plant, 9, 3), repeat=3)  # one call, its own gamma search
     t_full = _best_of(lambda: synthesize(model), repeat=3)
     print(f"hinf_state_feedback incl. bisection: {1e3 * t_ours:.1f} ms (target < 50 ms)")
-    print(f"python-control hinfsyn, one regularized call: {1e3 * t_pc:.1f} ms; ratio ours/hinfsyn = "
+    print(f"python-control hinfsyn (SB10AD), one regularized call: {1e3 * t_pc:.1f} ms; ratio ours/hinfsyn = "
           f"{t_ours / t_pc:.3f}")
     print(f"full synthesize() (weights, H-inf, G, observer, discrete form, checks): {1e3 * t_full:.1f} ms")
 
