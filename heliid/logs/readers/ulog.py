@@ -354,7 +354,7 @@ def _flight_modes(ulog, last_us: int) -> list[dict[str, Any]]:
         vs = ulog.get_dataset("vehicle_status", 0)
     except (IndexError, KeyError):
         return segs
-    if "nav_state" not in vs.data:
+    if "nav_state" not in vs.data or "timestamp" not in vs.data:
         return segs
     t = vs.data["timestamp"].astype(np.int64)
     x = vs.data["nav_state"].astype(np.int64)
