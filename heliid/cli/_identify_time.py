@@ -183,8 +183,9 @@ def run_gust(**opts: Any) -> None:
                                   f"and STATE one of {', '.join(model.states)}") from None
     res = identify_gust(model, fit_flights, holdout=holdout, free=free, E_physical=E_phys)
     for meth, fit in res.fits.items():
-        rows = [[r["state"], r["wind"], f"{r['value']:.4g}", f"{r['cr']:.2g}"] for r in fit.table()]
-        print_table(f"E' ({meth} method)", ["state", "wind", "value", "1-sigma"], rows)
+        rows = [[r["state"], r["wind"], f"{r['value']:.4g}", f"{r['cr']:.2g}", str(r.get("status", ""))]
+                for r in fit.table()]
+        print_table(f"E' ({meth} method)", ["state", "wind", "value", "1-sigma", "status"], rows)
     if res.holdout:
         outs = res.holdout["none"].outputs
         print_table("held-out gust flight: TIC per output", ["E'", *outs],

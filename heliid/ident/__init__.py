@@ -24,6 +24,7 @@ from heliid.ident.gust import (
     fit_e_time,
     identify_gust,
     physical_e,
+    wind_excitation,
 )
 from heliid.ident.model_file import IdentifiedModel, load_model
 from heliid.ident.stats import FitStats, fit_statistics, reduce_structure
@@ -50,6 +51,6 @@ __all__ = [
     # time domain, gust E', verification
     "EquationError", "OutputError", "regress", "stepwise_regression", "smooth_derivative", "matrix_structure",
     "simulate_linear", "GreyBox", "GreyBoxResult", "PlaybackController", "fit_ground_effect", "GroundEffectResult",
-    "identify_gust", "fit_e_time", "fit_e_frequency", "body_wind", "physical_e", "GustResult",
+    "identify_gust", "wind_excitation", "fit_e_time", "fit_e_frequency", "body_wind", "physical_e", "GustResult",
     "NoWindMeasurementError", "verify", "VerificationResult", "tic", "j_rms", "residual_analysis",
 ]
