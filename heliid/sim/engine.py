@@ -86,10 +86,20 @@ def warm_variant(s: FlightSetup):
     return dynamics.rhs_warm if s.rhs is dynamics.rhs else None
 
 
-def _dummy_warm():
+def _warm_mode(rhs_warm) -> int:
+    """icfg[I_WARM]: 2 for the paper model (called through its C pointer variant), 1 other warm, 0 none."""
     from heliid.model import dynamics
 
-    return dynamics.rhs_warm  # passed where a flight has no warm variant (never called: icfg[I_WARM] = 0)
+    if rhs_warm is None:
+        return 0
+    return 2 if rhs_warm is dynamics.rhs_warm else 1
+
+
+def _fn_args(rhs_warm):
+    """(rhs_w, rhs_c) for the loop; the paper model's stand in where a flight has none (never called)."""
+    from heliid.model import dynamics
+
+    return (dynamics.rhs_warm if rhs_warm is None else rhs_warm), dynamics.rhs_warm_c
 
 
 @dataclass
@@ -163,7 +173,7 @@ class _Prepared:
         self.icfg[L.I_CLOG] = every["clog"]
         self.icfg[L.I_RING] = max(lat.values()) + 1
         self.rhs_warm = warm_variant(s)
-        self.icfg[L.I_WARM] = int(self.rhs_warm is not None)
+        self.icfg[L.I_WARM] = _warm_mode(self.rhs_warm)
         lim = s.limits
         self.fcfg = np.zeros(L.N_FCFG)
         self.fcfg[L.F_DT] = dt
@@ -249,10 +259,10 @@ def _run_one(s: FlightSetup, p: _Prepared, progress: Callable[[float], None] | N
     n_steps = int(p.icfg[L.I_NSTEPS])
     step = n_steps if progress is None else max(int(chunk_steps), 1)
     kernel, fn = L.flight_kernel(), step_function_of(s.controller)
-    rhs_w = _dummy_warm() if p.rhs_warm is None else p.rhs_warm
+    rhs_w, rhs_c = _fn_args(p.rhs_warm)
     for k0 in range(0, n_steps, step):
-        kernel(p.x0, p.pvec, s.rhs, rhs_w, fn, p.cstate, p.cparams, p.icfg, p.fcfg, p.exc, p.ref, p.wind, *p.noise,
-               *logs, counts, status, carry_f, carry_i, ring, k0, min(k0 + step, n_steps))
+        kernel(p.x0, p.pvec, s.rhs, rhs_w, rhs_c, fn, p.cstate, p.cparams, p.icfg, p.fcfg, p.exc, p.ref, p.wind,
+               *p.noise, *logs, counts, status, carry_f, carry_i, ring, k0, min(k0 + step, n_steps))
         if progress is not None:
             progress(min(k0 + step, n_steps) / n_steps)
         if status[0] != L.FAIL_NONE:
@@ -304,8 +314,8 @@ def _run_group(setups: list[FlightSetup], preps: list[_Prepared], progress=None)
     CARRY_I = np.zeros((len(preps), L.N_CARRY_I), dtype=np.int64)
     RING = np.zeros((len(preps), max(int(p.icfg[L.I_RING]) for p in preps), L.N_RING))
     s0 = setups[0]
-    rhs_w = _dummy_warm() if preps[0].rhs_warm is None else preps[0].rhs_warm
-    L.batch_kernel()(X0, P, s0.rhs, rhs_w, step_function_of(s0.controller), CS, CP, ICFG, FCFG, EXC, REF, WIND,
+    rhs_w, rhs_c = _fn_args(preps[0].rhs_warm)
+    L.batch_kernel()(X0, P, s0.rhs, rhs_w, rhs_c, step_function_of(s0.controller), CS, CP, ICFG, FCFG, EXC, REF, WIND,
                      *NZ, *LOGS,
                      COUNTS, STATUS, CARRY_F, CARRY_I, RING)
     out = []
