@@ -54,11 +54,13 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write data to path atomically (temporary file in the same folder, fsync, rename).
+@contextlib.contextmanager
+def atomic_open(path: str | os.PathLike) -> Iterator[Any]:
+    """A binary file object writing to a temporary sibling, fsynced and renamed onto ``path`` on success.
 
-    The file gets the permissions an ordinary ``open(path, "wb")`` would give (0666 less the umask),
-    not mkstemp's private 0600.
+    For outputs written in pieces (large logs). On any exception, Ctrl-C included, the temporary file is
+    removed and an existing ``path`` is untouched. The file gets the permissions an ordinary
+    ``open(path, "wb")`` would give (0666 less the umask), not mkstemp's private 0600.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -66,7 +68,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     try:
         os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
-            f.write(data)
+            yield f
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -74,7 +76,13 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-    return path
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write data to path atomically (see :func:`atomic_open`)."""
+    with atomic_open(path) as f:
+        f.write(data)
+    return Path(path)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:

@@ -54,3 +54,16 @@ def test_sha256_matches_hashlib(tmp_path):
     p = tmp_path / "big"
     p.write_bytes(data)
     assert sha256_file(p, chunk_bytes=65536) == hashlib.sha256(data).hexdigest()
+
+
+def test_atomic_open_interrupted_leaves_nothing(tmp_path):
+    from heliid._io import atomic_open
+
+    target = tmp_path / "log.hlog"
+    target.write_bytes(b"old")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_open(target) as f:
+            f.write(b"partial")
+            raise KeyboardInterrupt
+    assert target.read_bytes() == b"old"
+    assert sorted(os.listdir(tmp_path)) == ["log.hlog"]

@@ -15,16 +15,16 @@ import math
 import mmap
 import os
 import struct
-import tempfile
 import warnings
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
 
+from heliid._io import atomic_open
 from heliid.errors import DataLossWarning, HeliidError, LogFormatError
 
 __all__ = ["MAGIC", "FORMAT_VERSION", "OnboardLog", "write_onboard", "read_onboard"]
@@ -107,23 +107,6 @@ def _rate_hz(time: np.ndarray) -> float:
     dt = np.diff(time)
     dt = dt[np.isfinite(dt) & (dt > 0)]
     return float(1.0 / np.median(dt)) if len(dt) else 0.0
-
-
-@contextlib.contextmanager
-def _atomic_binary(path: Path) -> Iterator[Any]:
-    """A file object writing to a temporary sibling, renamed onto ``path`` only on success."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 def _units_for(names: list[str]) -> dict[str, str]:
@@ -278,7 +261,7 @@ def write_onboard(
     t_key = np.where(np.isfinite(t_all), t_all, np.inf)
     order = np.lexsort((k_all, g_all, t_key))
 
-    with _atomic_binary(path) as f:
+    with atomic_open(path) as f:
         f.write(head)
         chunk = max(1, (8 << 20) // block_size)
         for start in range(0, len(order), chunk):
