@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from heliid.model import HelicopterParams, linearize, rest_on_ground, rhs, trim
+from heliid.model.dynamics import rhs_warm
 
 TARGET_NS = 500.0
 
@@ -26,6 +27,20 @@ def _loop(n, x, u, w, pv, xdot):
     for i in range(n):
         x[3] = base + 1e-9 * (i & 1023)      # vary the input so nothing is hoisted
         rhs(x, u, w, pv, xdot)
+        acc += xdot[5]
+    x[3] = base
+    return acc
+
+
+@njit(cache=True)
+def _loop_warm(n, x, u, w, pv, xdot):
+    """rhs_warm as the simulator calls it: the inflow guesses carried from the previous call."""
+    acc = 0.0
+    base = x[3]
+    warm = np.full(2, np.nan)
+    for i in range(n):
+        x[3] = base + 1e-9 * (i & 1023)
+        rhs_warm(x, u, w, pv, xdot, warm)
         acc += xdot[5]
     x[3] = base
     return acc
@@ -77,6 +92,7 @@ def main() -> None:
     xdot = np.empty(23)
     n = 200_000
     _loop(10, *cases["hover OGE"], w0, pv, xdot)
+    _loop_warm(10, *cases["hover OGE"], w0, pv, xdot)
     _floor(10, cases["hover OGE"][0].copy(), xdot)
     floor_ns = _best(lambda: _floor(n, cases["hover OGE"][0].copy(), xdot)) / n * 1e9
     _trig(10, cases["hover OGE"][0])
@@ -90,6 +106,8 @@ def main() -> None:
         results[name] = ns
         print(f"rhs, compiled loop, {name:20s}: {ns:8.1f} ns/call = {ns / trig_ns:5.1f} x reference kernel   "
               f"{'OK' if ns < TARGET_NS else 'MISSED'} (target < {TARGET_NS:.0f} ns)")
+        ns_w = _best(lambda: _loop_warm(n, x, u, w0, pv, xdot)) / n * 1e9  # noqa: B023
+        print(f"rhs_warm (guess carried), {name:14s}: {ns_w:8.1f} ns/call ({ns / ns_w:.2f}x the cold rhs)")
     x, u = cases["hover OGE"]
     m = 20000
     py_ns = _best(lambda: [rhs(x, u, w0, pv, xdot) for _ in range(m)], 3) / m * 1e9

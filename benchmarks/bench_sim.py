@@ -15,6 +15,7 @@ Figures:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import resource
 import time
@@ -24,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from heliid.model.dynamics import rhs
+from heliid.sim._loop import RHS_SIGNATURE
 
 
 @njit(cache=True)
@@ -33,6 +35,12 @@ def _rhs_loop(x, u, w, pv, xd, n):  # the model's rhs called n times from compil
         rhs(x, u, w, pv, xd)
         s += xd[5]
     return s
+
+
+@njit(RHS_SIGNATURE, cache=True)
+def _null_rhs(x, u, w, pv, xd):  # the loop's floor: a plant that never moves
+    for i in range(23):
+        xd[i] = 0.0
 
 
 def _peak_rss_mb() -> float:
@@ -152,6 +160,14 @@ def main() -> None:
     print(f"    model rhs alone (compiled loop): {t_trim * 1e9:.0f} ns per call at the exact trim, "
           f"{t_pert * 1e9:.0f} ns at the perturbed state; one closed-loop step = {loop_s / long_s / 1000 / t_pert:.1f} "
           f"perturbed-rhs calls")
+    # the loop's own cost: the same 20-minute flight set-up with a right-hand side that does nothing
+    null_setup = dataclasses.replace(ctx.setup, rhs=_null_rhs, duration_s=120.0)
+    run_setups([null_setup])
+    t0 = time.perf_counter()
+    run_setups([null_setup])
+    null_us = (time.perf_counter() - t0) / 120.0 * 1e3
+    print(f"    per step: whole loop {loop_s / long_s * 1e3:.2f} us; with a do-nothing rhs (array-argument call, "
+          f"sensors, LQR at 200 Hz, logging) {null_us:.2f} us")
 
     # 3. batch of one-minute flights
     # Monte Carlo style: one stabilizer (designed on the nominal helicopter) flies perturbed helicopters

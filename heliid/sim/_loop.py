@@ -6,6 +6,12 @@ numba first-class function types, and cached on disk (``cache=True``): a new con
 right-hand side does not recompile the loop. Everything the loop needs arrives as float64/int64
 arrays prepared by :mod:`heliid.sim.engine`; nothing here allocates per step.
 
+The plant is called in one of three ways (``icfg[I_WARM]``): ``rhs(x, u, wind, pvec, xdot)`` (any plant);
+``rhs_w(..., warm)`` with a per-flight scratch array carried in ``carry_f`` (warm-started solves; chunked
+runs stay bitwise equal); or ``rhs_c``, the same as a numba ``cfunc`` taking raw data pointers, which is
+what the paper model uses: a first-class call with array arguments costs about 0.1 us (array structs,
+reference counts), as much as half the model's right-hand side.
+
 Per integration step k (t = k dt) the order is:
  1. true measurement vector (positions, NED velocity, attitude, rates, specific force from the
     right-hand side, height, wind) into a ring buffer (sensor latency = reading an older row);
@@ -173,7 +179,8 @@ def _check_failure(x, t, fcfg, status):
         status[1] = t
         status[2] = dist
         return True
-    tilt = max(abs(_wrap_pi(x[6])), abs(x[7]))
+    phi = x[6] if abs(x[6]) < 3.0 else _wrap_pi(x[6])  # (no fmod per step: |phi| < 3 is already wrapped)
+    tilt = max(abs(phi), abs(x[7]))
     if tilt > fcfg[F_MAX_TILT]:
         status[0] = FAIL_ATTITUDE
         status[1] = t

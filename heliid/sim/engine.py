@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+import numba
 import numpy as np
 
 from heliid.errors import ParameterError
@@ -315,9 +316,11 @@ def _run_group(setups: list[FlightSetup], preps: list[_Prepared], progress=None)
     RING = np.zeros((len(preps), max(int(p.icfg[L.I_RING]) for p in preps), L.N_RING))
     s0 = setups[0]
     rhs_w, rhs_c = _fn_args(preps[0].rhs_warm)
-    L.batch_kernel()(X0, P, s0.rhs, rhs_w, rhs_c, step_function_of(s0.controller), CS, CP, ICFG, FCFG, EXC, REF, WIND,
-                     *NZ, *LOGS,
-                     COUNTS, STATUS, CARRY_F, CARRY_I, RING)
+    # flights handed to threads one at a time (not halves of the chunk): flights that fail early or are
+    # shorter do not leave a core idle
+    with numba.parallel_chunksize(1):
+        L.batch_kernel()(X0, P, s0.rhs, rhs_w, rhs_c, step_function_of(s0.controller), CS, CP, ICFG, FCFG, EXC, REF,
+                         WIND, *NZ, *LOGS, COUNTS, STATUS, CARRY_F, CARRY_I, RING)
     out = []
     for b, (s, p) in enumerate(zip(setups, preps)):
         logs = [LOGS[i][b, :, : p.shapes[k][1]].copy() for i, k in enumerate(keys)]
