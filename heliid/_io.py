@@ -18,6 +18,8 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from heliid.errors import ArtifactError, HeliidError
+
 
 def _json_default(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
@@ -119,6 +121,24 @@ def atomic_directory(path: str | os.PathLike, overwrite: bool = True) -> Iterato
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def read_json_file(path: str | os.PathLike, what: str, error: type[HeliidError] = ArtifactError) -> Any:
+    """The parsed JSON of a file the user named; missing, unreadable or non-JSON files are one-line errors.
+
+    ``what`` names the artifact in the message ("model", "controller", "mapping profile", ...).
+    """
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"no such {what} file", path) from None
+    except IsADirectoryError:
+        raise error(f"is a folder, expected a {what} file", path) from None
+    except PermissionError:
+        raise error(f"cannot read the {what} file: permission denied", path) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise error(f"not a JSON {what} file ({exc})", path) from None
 
 
 def sha256_file(path: str | os.PathLike, chunk_bytes: int = 1 << 22) -> str:

@@ -3,7 +3,6 @@
 Notebooks read ``HELIID_FAST=1`` from the environment to shorten flights; they use only the public API.
 """
 
-import os
 from pathlib import Path
 
 import pytest

@@ -75,8 +75,10 @@ def _print_validation(val: dict[str, Any]) -> None:
     metrics: list[tuple[str, Any]] = [
         ("flight", lambda f, lin, rob, ph: "completed" if not f.get("failed")
          else f"FAILED at {f['failure']['time']:.1f} s ({f['failure']['cause']})"),
-        ("gain margin, worst loop as flown [dB]", lambda f, lin, rob, ph: _worst(lin.get("checks", []), "gain_margin_db")),
-        ("phase margin, worst loop as flown [deg]", lambda f, lin, rob, ph: _worst(lin.get("checks", []), "phase_margin_deg")),
+        ("gain margin, worst loop as flown [dB]",
+         lambda f, lin, rob, ph: _worst(lin.get("checks", []), "gain_margin_db")),
+        ("phase margin, worst loop as flown [deg]",
+         lambda f, lin, rob, ph: _worst(lin.get("checks", []), "phase_margin_deg")),
         ("share stable over identified covariance", lambda f, lin, rob, ph: rob.get("share_stable")),
         ("hover position rms [cm]", lambda f, lin, rob, ph: ph["hover"].get("pos_h_rms_cm")),
         ("hover position max [cm]", lambda f, lin, rob, ph: ph["hover"].get("pos_h_max_cm")),

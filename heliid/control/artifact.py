@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from heliid._io import atomic_write_json, sha256_json, to_json_text
+from heliid._io import atomic_write_json, read_json_file, sha256_json, to_json_text
 from heliid.errors import ArtifactError
 
 __all__ = ["ControllerDesign", "CONTROLLER_FORMAT", "CONTROLLER_VERSION"]
@@ -84,13 +84,4 @@ class ControllerDesign:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "ControllerDesign":
-        path = Path(path)
-        try:
-            d = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ArtifactError("no such controller file", path) from None
-        except IsADirectoryError:
-            raise ArtifactError("is a folder, expected CONTROLLER.json", path) from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ArtifactError(f"not a JSON controller file ({exc})", path) from None
-        return cls.from_dict(d, str(path))
+        return cls.from_dict(read_json_file(path, "controller"), str(path))

@@ -24,7 +24,6 @@ the parameter covariance without knowing the structure's code.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from heliid._io import atomic_write_json, sha256_json
+from heliid._io import atomic_write_json, read_json_file, sha256_json
 from heliid.errors import ArtifactError
 
 MODEL_FORMAT = "heliid.model"
@@ -192,11 +191,4 @@ class IdentifiedModel:
 
 def load_model(path: str | os.PathLike) -> IdentifiedModel:
     """Read a MODEL.json written by heliid (identify, or the physical linearization)."""
-    path = Path(path)
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ArtifactError("no such model file", path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ArtifactError(f"not a JSON model file ({exc})", path) from None
-    return IdentifiedModel.from_dict(d, str(path))
+    return IdentifiedModel.from_dict(read_json_file(path, "model"), str(path))

@@ -15,6 +15,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from heliid._io import read_json_file
 from heliid.errors import HeliidError
 
 __all__ = [
@@ -106,12 +107,7 @@ def load_profile(name_or_path: str | os.PathLike | dict) -> dict[str, Any]:
         path = Path(text_name)
         if path.suffix == ".json" or os.sep in text_name or path.is_file():
             where = text_name
-            try:
-                profile = json.loads(path.read_text(encoding="utf-8"))
-            except FileNotFoundError:
-                raise HeliidError("mapping profile file not found", text_name) from None
-            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-                raise HeliidError(f"mapping profile is not valid JSON ({exc})", text_name) from None
+            profile = read_json_file(path, "mapping profile", HeliidError)
         else:
             where = f"logs_schema/profiles/{text_name}.json"
             if text_name not in list_profiles():

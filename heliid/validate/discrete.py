@@ -18,15 +18,14 @@ norm of the sampled loop).
 
 from __future__ import annotations
 
-import json
 import math
 import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import scipy.linalg
 
+from heliid._io import read_json_file
 from heliid.errors import ArtifactError
 from heliid.validate import freq
 from heliid.validate.guidelines import check
@@ -39,10 +38,7 @@ def _design(controller) -> dict[str, Any]:
     if isinstance(controller, dict):
         return controller
     if isinstance(controller, (str, os.PathLike)):
-        try:
-            return json.loads(Path(controller).read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise ArtifactError(f"cannot read the controller ({exc})", controller) from None
+        return read_json_file(controller, "controller")
     if hasattr(controller, "to_dict"):
         return controller.to_dict()
     raise ArtifactError(f"cannot read a discrete controller from a {type(controller).__name__}")

@@ -12,7 +12,6 @@ approximation.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -21,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from heliid._io import read_json_file
 from heliid.errors import ArtifactError
 from heliid.validate import freq
 from heliid.validate.guidelines import Check, check
@@ -153,12 +153,7 @@ def as_linear_controller(obj: Any) -> LinearController:
         return obj
     if isinstance(obj, (str, os.PathLike)):
         path = Path(obj)
-        try:
-            d = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ArtifactError("no such controller file", path) from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ArtifactError(f"not a JSON controller file ({exc})", path) from None
+        d = read_json_file(path, "controller")
         if not isinstance(d, dict):
             raise ArtifactError("not a controller file (top level is not an object)", path)
         try:
