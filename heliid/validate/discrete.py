@@ -29,7 +29,7 @@ from heliid._io import read_json_file
 from heliid.errors import ArtifactError
 from heliid.validate import freq
 from heliid.validate.guidelines import check
-from heliid.validate.linear import ATTITUDE_STATES, RATE_STATES, LinearAnalysis, _damping, _f
+from heliid.validate.linear import ATTITUDE_STATES, RATE_STATES, LinearAnalysis, _damping, _f, margin_checks
 
 __all__ = ["flown_analysis", "has_flown_form", "flown_robustness"]
 
@@ -120,34 +120,7 @@ def flown_analysis(model, controller, name: str | None = None, n_w: int = 1200,
     M_u = Ky @ Py
     M_y = Py @ Ky
     L_act, L_sen = freq.loop_at_a_time(M_u), freq.loop_at_a_time(M_y)
-    checks = [check("closed_loop_stable", 1.0 if stable else 0.0, label, overrides),
-              check("min_damping", min_zeta, label, overrides)]
-    loops = []
-    for where, Ls, names in (("actuator", L_act, inputs), ("sensor", L_sen, measured)):
-        for i, nm in enumerate(names):
-            mg = freq.siso_margins(w, Ls[:, i])
-            dm = freq.disk_margin_from_alpha(1.0 / np.max(np.abs(1.0 / (1.0 + Ls[:, i]) - 0.5)))
-            row = {"break": where, "channel": nm, **{k: _f(v) for k, v in mg.items()},
-                   **{k: _f(v) for k, v in dm.items()}}
-            loops.append(row)
-            checks.append(check("gain_margin_db", row["gm_db"] if stable else -math.inf, f"{label} {where} {nm}",
-                                overrides))
-            checks.append(check("phase_margin_deg", row["pm_deg"] if stable else -math.inf,
-                                f"{label} {where} {nm}", overrides))
-    disk = {}
-    for where, M in (("actuator", M_u), ("sensor", M_y)):
-        k = M.shape[-1]
-        S = np.linalg.inv(np.eye(k) - M)
-        mu = freq.mu_upper_diag(S - 0.5 * np.eye(k))
-        alpha = 1.0 / float(np.max(mu)) if stable else 0.0
-        dm = {kk: _f(v) for kk, v in freq.disk_margin_from_alpha(alpha).items()}
-        dm["w_critical"] = float(w[int(np.argmax(mu))])
-        dm["sensitivity_peak_db"] = _f(freq.sensitivity_metrics(w, freq.sigma_max(S))["peak_db"])
-        disk[where] = dm
-        checks.append(check("disk_gain_margin_db", dm["disk_gm_db"], f"{label} multiloop {where}", overrides))
-        if where == "actuator":
-            checks.append(check("sensitivity_peak_db", dm["sensitivity_peak_db"], f"{label} multiloop {where}",
-                                overrides))
+    checks, loops, disk = margin_checks(w, L_act, L_sen, M_u, M_y, inputs, measured, stable, min_zeta, label, overrides)
     # wind -> attitudes and rates: grid peak of the sampled loop
     hinf: dict[str, Any] = {"outputs": [], "value": None, "w_peak": None, "design_gamma": None,
                             "design_channel": None, "method": "grid peak (discrete)"}

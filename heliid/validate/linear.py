@@ -317,6 +317,48 @@ def _f(x) -> float:
     return float(np.asarray(x))
 
 
+def margin_checks(w, L_act, L_sen, M_u, M_y, inputs: list[str], sensors: list[str], stable: bool, min_zeta: float,
+                  label: str, overrides: dict[str, float] | None
+                  ) -> tuple[list[Check], list[dict[str, Any]], dict[str, Any]]:
+    """Stability, loop-at-a-time and multiloop disk margins, with their checks.
+
+    L_act (n_w, m) and L_sen (n_w, p) are the loop-at-a-time loop gains at each actuator and sensor break;
+    M_u (n_w, m, m) and M_y (n_w, p, p) the loop matrices for the multiloop disk margins (negative-feedback
+    convention L = -M). Returns (checks, loop rows, multiloop disk margins).
+    Used for the continuous design loop here and for the loop as flown (:mod:`heliid.validate.discrete`).
+    """
+    checks: list[Check] = [check("closed_loop_stable", 1.0 if stable else 0.0, label, overrides),
+                           check("min_damping", min_zeta, label, overrides)]
+    loops = []
+    for where, Ls, names in (("actuator", L_act, inputs), ("sensor", L_sen, sensors)):
+        for i, nm in enumerate(names):
+            mg = freq.siso_margins(w, Ls[:, i])
+            dm = freq.disk_margin_from_alpha(1.0 / np.max(np.abs(1.0 / (1.0 + Ls[:, i]) - 0.5)))
+            row = {"break": where, "channel": nm, **{k: _f(v) for k, v in mg.items()},
+                   **{k: _f(v) for k, v in dm.items()}}
+            loops.append(row)
+            checks.append(check("gain_margin_db", row["gm_db"] if stable else -math.inf, f"{label} {where} {nm}",
+                                overrides))
+            checks.append(check("phase_margin_deg", row["pm_deg"] if stable else -math.inf,
+                                f"{label} {where} {nm}", overrides))
+    # multiloop (all channels at once) disk margins at the actuators and at the sensors
+    disk = {}
+    for where, M in (("actuator", M_u), ("sensor", M_y)):
+        k = M.shape[-1]
+        S = np.linalg.inv(np.eye(k) - M)  # (I + L)^-1 with L = -M
+        mu = freq.mu_upper_diag(S - 0.5 * np.eye(k))
+        alpha = 1.0 / float(np.max(mu)) if stable else 0.0
+        dm = {kk: _f(v) for kk, v in freq.disk_margin_from_alpha(alpha).items()}
+        dm["w_critical"] = float(w[int(np.argmax(mu))])
+        dm["sensitivity_peak_db"] = _f(freq.sensitivity_metrics(w, freq.sigma_max(S))["peak_db"])
+        disk[where] = dm
+        checks.append(check("disk_gain_margin_db", dm["disk_gm_db"], f"{label} multiloop {where}", overrides))
+        if where == "actuator":  # same units at every actuator; at the sensors sigma(S) depends on the units
+            checks.append(check("sensitivity_peak_db", dm["sensitivity_peak_db"], f"{label} multiloop {where}",
+                                overrides))
+    return checks, loops, disk
+
+
 def linear_analysis(model, controller, w: np.ndarray | None = None, overrides: dict[str, float] | None = None,
                     name: str | None = None) -> LinearAnalysis:
     """Poles, loop-at-a-time and disk margins, H-infinity wind norm, sensitivity, bandwidth and phase delay.
@@ -340,37 +382,8 @@ def linear_analysis(model, controller, w: np.ndarray | None = None, overrides: d
     min_zeta = float(osc.min()) if osc.size else float(zeta.min())
 
     lr = loop_responses(model.A, model.B, ctrl, mp, w)
-    loops = []
-    checks: list[Check] = [check("closed_loop_stable", 1.0 if stable else 0.0, label, overrides),
-                           check("min_damping", min_zeta, label, overrides)]
-    for where, Ls, names in (("actuator", lr["L_act"], ctrl.inputs),
-                             ("sensor", lr["L_sen"], [ctrl.states[i] for i in lr["sensors"]])):
-        for i, nm in enumerate(names):
-            mg = freq.siso_margins(w, Ls[:, i])
-            dm = freq.disk_margin_from_alpha(1.0 / np.max(np.abs(1.0 / (1.0 + Ls[:, i]) - 0.5)))
-            row = {"break": where, "channel": nm, **{k: _f(v) for k, v in mg.items()},
-                   **{k: _f(v) for k, v in dm.items()}}
-            loops.append(row)
-            checks.append(check("gain_margin_db", row["gm_db"] if stable else -math.inf, f"{label} {where} {nm}",
-                                overrides))
-            checks.append(check("phase_margin_deg", row["pm_deg"] if stable else -math.inf,
-                                f"{label} {where} {nm}", overrides))
-    # multiloop (all channels at once) disk margins at the actuators and at the sensors
-    disk = {}
-    for where, M in (("actuator", lr["M_u"]), ("sensor", lr["M_y"])):
-        k = M.shape[-1]
-        S = np.linalg.inv(np.eye(k) - M)  # (I + L)^-1 with L = -M
-        mu = freq.mu_upper_diag(S - 0.5 * np.eye(k))
-        alpha = 1.0 / float(np.max(mu)) if stable else 0.0
-        dm = {kk: _f(v) for kk, v in freq.disk_margin_from_alpha(alpha).items()}
-        dm["w_critical"] = float(w[int(np.argmax(mu))])
-        sens = freq.sensitivity_metrics(w, np.linalg.norm(S, 2, axis=(-2, -1)))
-        dm["sensitivity_peak_db"] = _f(sens["peak_db"])
-        disk[where] = dm
-        checks.append(check("disk_gain_margin_db", dm["disk_gm_db"], f"{label} multiloop {where}", overrides))
-        if where == "actuator":  # same units at every actuator; at the sensors sigma(S) depends on the units
-            checks.append(check("sensitivity_peak_db", dm["sensitivity_peak_db"], f"{label} multiloop {where}",
-                                overrides))
+    checks, loops, disk = margin_checks(w, lr["L_act"], lr["L_sen"], lr["M_u"], lr["M_y"], ctrl.inputs,
+                                        [ctrl.states[i] for i in lr["sensors"]], stable, min_zeta, label, overrides)
     # H-infinity norms: the design's own channel z = C x + D u (eq. 21) against the gamma it claims, and
     # wind -> attitudes and rates (reported; limit only if the caller gives one)
     hinf: dict[str, Any] = {"outputs": [], "value": None, "w_peak": None, "design_gamma": ctrl.gamma,
