@@ -107,7 +107,8 @@ def main() -> None:
         print(f"rhs, compiled loop, {name:20s}: {ns:8.1f} ns/call = {ns / trig_ns:5.1f} x reference kernel   "
               f"{'OK' if ns < TARGET_NS else 'MISSED'} (target < {TARGET_NS:.0f} ns)")
         ns_w = _best(lambda: _loop_warm(n, x, u, w0, pv, xdot)) / n * 1e9  # noqa: B023
-        print(f"rhs_warm (guess carried), {name:14s}: {ns_w:8.1f} ns/call ({ns / ns_w:.2f}x the cold rhs)")
+        print(f"rhs_warm (guess carried), {name:14s}: {ns_w:8.1f} ns/call ({ns / ns_w:.2f}x the cold rhs; inputs "
+              "move 1e-6 m/s per call, so the guess is nearly exact: in flight ~2.5 Newton steps per solve)")
     x, u = cases["hover OGE"]
     m = 20000
     py_ns = _best(lambda: [rhs(x, u, w0, pv, xdot) for _ in range(m)], 3) / m * 1e9

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import resource
 import time
@@ -160,14 +161,29 @@ def main() -> None:
     print(f"    model rhs alone (compiled loop): {t_trim * 1e9:.0f} ns per call at the exact trim, "
           f"{t_pert * 1e9:.0f} ns at the perturbed state; one closed-loop step = {loop_s / long_s / 1000 / t_pert:.1f} "
           f"perturbed-rhs calls")
-    # the loop's own cost: the same 20-minute flight set-up with a right-hand side that does nothing
-    null_setup = dataclasses.replace(ctx.setup, rhs=_null_rhs, duration_s=120.0)
-    run_setups([null_setup])
-    t0 = time.perf_counter()
-    run_setups([null_setup])
-    null_us = (time.perf_counter() - t0) / 120.0 * 1e3
-    print(f"    per step: whole loop {loop_s / long_s * 1e3:.2f} us; with a do-nothing rhs (array-argument call, "
-          f"sensors, LQR at 200 Hz, logging) {null_us:.2f} us")
+    # same run, same flight: the loop with the cold rhs (as before the warm start) and the loop's own floor
+    # (a do-nothing plant: sensors, LQR, logging, RK4 bookkeeping), interleaved, best of 5
+    from heliid.sim import engine
+
+    mode = engine._warm_mode
+    span = 60.0
+    short = dataclasses.replace(ctx.setup, duration_s=span)
+    variants = {"new": (short, mode), "before": (short, lambda f: 0),
+                "floor": (dataclasses.replace(short, rhs=_null_rhs), mode)}
+    best = dict.fromkeys(variants, math.inf)
+    try:
+        for _ in range(5):  # the load on the shared machine drifts
+            for name, (s, m) in variants.items():
+                engine._warm_mode = m
+                t0 = time.perf_counter()
+                run_setups([s])
+                best[name] = min(best[name], (time.perf_counter() - t0) / span * 1e3)
+    finally:
+        engine._warm_mode = mode
+    new_us, cold_us, null_us = best["new"], best["before"], best["floor"]
+    print(f"    per step (60 s flight, best of 5 interleaved): {new_us:.2f} us (warm-started rhs)"
+          f"; cold rhs (the loop before): {cold_us:.2f} us -> {cold_us / new_us:.2f}x"
+          f"; loop floor with a do-nothing plant (sensors, LQR at 200 Hz, logging): {null_us:.2f} us")
 
     # 3. batch of one-minute flights
     # Monte Carlo style: one stabilizer (designed on the nominal helicopter) flies perturbed helicopters

@@ -18,13 +18,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import carray, cfunc, njit, types
+from numba import njit
 
 from heliid.model import params as P
 from heliid.model.states import N_OUTPUTS, N_STATES
 
-__all__ = ["rhs", "rhs_warm", "rhs_warm_c", "RHS_WARM_C_SIGNATURE", "rhs_body_wind", "outputs", "rhs_outputs",
-           "inflow_solve", "inflow_solve_warm", "ground_effect_factor"]
+__all__ = ["rhs", "rhs_warm", "rhs_body_wind", "outputs", "rhs_outputs", "inflow_solve", "inflow_solve_warm",
+           "ground_effect_factor"]
 
 NEWTON_TOL = 1e-10     # m/s: |delta v_i| at which the inflow Newton iteration stops (ERRATA eq. 8)
 NEWTON_MAXIT = 40
@@ -376,20 +376,6 @@ def rhs_warm(x, u, wind_ned, pvec, xdot, warm):  # pragma: no cover - compiled
     res = _core(x, u, uw, vw, ww, pvec, xdot, sf, cf, st, ct, ss, cs, warm[0], warm[1])
     warm[0] = res[N_OUTPUTS]
     warm[1] = res[N_OUTPUTS + 1]
-
-
-_f8p = types.CPointer(types.float64)
-#: C signature of :data:`rhs_warm_c`: raw float64 pointers to x (23), u (4), wind_ned (3), pvec (N_PARAMS),
-#: xdot (23), warm (2)
-RHS_WARM_C_SIGNATURE = types.void(_f8p, _f8p, _f8p, _f8p, _f8p, _f8p)
-
-
-@cfunc(RHS_WARM_C_SIGNATURE, cache=True, error_model="numpy")
-def rhs_warm_c(x, u, wind_ned, pvec, xdot, warm):  # pragma: no cover - compiled
-    """:func:`rhs_warm` behind a C function pointer taking raw pointers: what the simulator's loop calls
-    (no array structs or reference counting per call; :func:`rhs_warm` is compiled into it)."""
-    rhs_warm(carray(x, N_STATES), carray(u, 4), carray(wind_ned, 3), carray(pvec, P.N_PARAMS),
-             carray(xdot, N_STATES), carray(warm, 2))
 
 
 @njit(cache=True, error_model="numpy")

@@ -6,11 +6,9 @@ numba first-class function types, and cached on disk (``cache=True``): a new con
 right-hand side does not recompile the loop. Everything the loop needs arrives as float64/int64
 arrays prepared by :mod:`heliid.sim.engine`; nothing here allocates per step.
 
-The plant is called in one of three ways (``icfg[I_WARM]``): ``rhs(x, u, wind, pvec, xdot)`` (any plant);
-``rhs_w(..., warm)`` with a per-flight scratch array carried in ``carry_f`` (warm-started solves; chunked
-runs stay bitwise equal); or ``rhs_c``, the same as a numba ``cfunc`` taking raw data pointers, which is
-what the paper model uses: a first-class call with array arguments costs about 0.1 us (array structs,
-reference counts), as much as half the model's right-hand side.
+The plant is called in one of two ways (``icfg[I_WARM]``): ``rhs(x, u, wind, pvec, xdot)`` (any plant), or
+``rhs_w(..., warm)`` with a per-flight scratch array carried in ``carry_f`` from call to call (the paper
+model's warm-started inflow solves; chunked runs and batch flights stay bitwise equal to one-piece runs).
 
 Per integration step k (t = k dt) the order is:
  1. true measurement vector (positions, NED velocity, attitude, rates, specific force from the
@@ -29,7 +27,6 @@ import math
 
 import numpy as np
 from numba import njit, prange, types
-from numba.core.extending import intrinsic
 
 from heliid.sim.controller import STEP_FUNCTION_TYPE
 
@@ -43,7 +40,7 @@ TRUTH_COLS = 1 + N_STATE + N_TRUTH_EXTRA
 I_NSTEPS, I_CTRL, I_IMU, I_ATT, I_GPS, I_ANEM, I_TRUTH = 0, 1, 2, 3, 4, 5, 6
 I_LAT_IMU, I_LAT_ATT, I_LAT_GPS, I_LAT_ANEM, I_NCTRL_LOG, I_RING = 7, 8, 9, 10, 11, 12
 I_CLOG = 13  # integration steps between controller-table rows (a multiple of I_CTRL)
-I_WARM = 14  # 0: the plain rhs; 1: rhs_w (warm-started, per-flight scratch); 2: rhs_c (same, C pointers)
+I_WARM = 14  # 1: call rhs_w (warm-started variant with per-flight scratch), 0: the plain rhs
 N_ICFG = 15
 # float configuration (fcfg) indices
 F_DT, F_G, F_SKID, F_EXC_DT, F_REF_DT, F_WIND_DT = 0, 1, 2, 3, 4, 5
@@ -67,11 +64,6 @@ RHS_FUNCTION_TYPE = types.FunctionType(RHS_SIGNATURE)
 RHS_WARM_SIGNATURE = types.void(_a1, _a1, _a1, _a1, _a1, _a1)
 RHS_WARM_FUNCTION_TYPE = types.FunctionType(RHS_WARM_SIGNATURE)
 N_WARM = 4
-_f8p = types.CPointer(types.float64)
-#: rhs_c(x, u, wind_ned, pvec, xdot, warm) as rhs_w, but a C function (numba cfunc) taking data pointers:
-#: no array structs or reference counts per call (heliid.model.dynamics.rhs_warm_c)
-RHS_C_SIGNATURE = types.void(_f8p, _f8p, _f8p, _f8p, _f8p, _f8p)
-RHS_C_FUNCTION_TYPE = types.FunctionType(RHS_C_SIGNATURE)
 
 
 @njit(cache=True)
@@ -131,23 +123,10 @@ def _truth_measurement(x, xd, wind, g, row):
     row[18] = wind[2]
 
 
-@intrinsic
-def _ptr(typingctx, arr):
-    """The data pointer of a contiguous float64 array (no copy, no reference count)."""
-    sig = types.CPointer(arr.dtype)(arr)
-
-    def codegen(context, builder, signature, args):
-        return context.make_array(signature.args[0])(context, builder, args[0]).data
-
-    return sig, codegen
-
-
 @njit(cache=True, inline="always")
-def _f(rhs, rhs_w, rhs_c, warm, x, u, wind, pvec, xdot, scr):
+def _f(rhs, rhs_w, warm, x, u, wind, pvec, xdot, scr):
     """One right-hand-side evaluation: the warm-started variant when the flight has one."""
-    if warm == 2:
-        rhs_c(_ptr(x), _ptr(u), _ptr(wind), _ptr(pvec), _ptr(xdot), _ptr(scr))
-    elif warm == 1:
+    if warm:
         rhs_w(x, u, wind, pvec, xdot, scr)
     else:
         rhs(x, u, wind, pvec, xdot)
@@ -205,7 +184,7 @@ N_CARRY_F = CF_WARM + N_WARM
 N_CARRY_I = 10  # next ticks imu, att, gps, anem, truth, ctrl; next ring writes imu, att, gps, anem
 
 
-def _flight_kernel_py(x0, pvec, rhs, rhs_w, rhs_c, step_fn, cstate, cparams, icfg, fcfg, exc, ref, wind,
+def _flight_kernel_py(x0, pvec, rhs, rhs_w, step_fn, cstate, cparams, icfg, fcfg, exc, ref, wind,
                       nz_imu, nz_att, nz_gps, nz_anem,
                       log_imu, log_att, log_gps, log_act, log_anem, log_truth, log_ctrl, counts, status,
                       carry_f, carry_i, ring, k_start, k_end):
@@ -223,7 +202,7 @@ def _flight_kernel_py(x0, pvec, rhs, rhs_w, rhs_c, step_fn, cstate, cparams, icf
     w0 = carry_f[CF_W0:CF_W0 + 3]
     meas = carry_f[CF_MEAS:CF_MEAS + N_MEAS]
     scr = carry_f[CF_WARM:CF_WARM + N_WARM]
-    warm = icfg[I_WARM]
+    warm = icfg[I_WARM] != 0
     xt = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
@@ -251,7 +230,7 @@ def _flight_kernel_py(x0, pvec, rhs, rhs_w, rhs_c, step_fn, cstate, cparams, icf
         # until the first controller tick (k = 0) the actuators hold the plant's servo positions
         for i in range(4):
             u[i] = x[15 + i]
-        _f(rhs, rhs_w, rhs_c, warm, x, u, w0, pvec, k1, scr)
+        _f(rhs, rhs_w, warm, x, u, w0, pvec, k1, scr)
         # next step at which each group samples (ticks) and at which the ring must hold the truth it will read
         for i in range(6):
             carry_i[i] = 0
@@ -355,7 +334,7 @@ def _flight_kernel_py(x0, pvec, rhs, rhs_w, rhs_c, step_fn, cstate, cparams, icf
                 for j in range(10):
                     log_ctrl[i, 1 + n_clog + j] = refk[j]
                 counts[C_CTRL] = i + 1
-            _f(rhs, rhs_w, rhs_c, warm, x, u, w0, pvec, k1, scr)  # the servo derivatives depend on the new command
+            _f(rhs, rhs_w, warm, x, u, w0, pvec, k1, scr)  # the servo derivatives depend on the new command
 
         # --- truth ---
         if k == n_truth:
@@ -379,48 +358,45 @@ def _flight_kernel_py(x0, pvec, rhs, rhs_w, rhs_c, step_fn, cstate, cparams, icf
         _interp_row(wind, fcfg[F_WIND_DT], t + dt, w1, False)
         for j in range(nx):
             xt[j] = x[j] + 0.5 * dt * k1[j]
-        _f(rhs, rhs_w, rhs_c, warm, xt, u, wh, pvec, k2, scr)
+        _f(rhs, rhs_w, warm, xt, u, wh, pvec, k2, scr)
         for j in range(nx):
             xt[j] = x[j] + 0.5 * dt * k2[j]
-        _f(rhs, rhs_w, rhs_c, warm, xt, u, wh, pvec, k3, scr)
+        _f(rhs, rhs_w, warm, xt, u, wh, pvec, k3, scr)
         for j in range(nx):
             xt[j] = x[j] + dt * k3[j]
-        _f(rhs, rhs_w, rhs_c, warm, xt, u, w1, pvec, k4, scr)
+        _f(rhs, rhs_w, warm, xt, u, w1, pvec, k4, scr)
         for j in range(nx):
             x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         if _check_failure(x, t + dt, fcfg, status):
             break
         for j in range(3):
             w0[j] = w1[j]
-        _f(rhs, rhs_w, rhs_c, warm, x, u, w0, pvec, k1, scr)  # next step's first stage (u, wind unchanged)
+        _f(rhs, rhs_w, warm, x, u, w0, pvec, k1, scr)  # next step's first stage (u, wind unchanged)
     carry_i[0], carry_i[1], carry_i[2], carry_i[3] = n_imu, n_att, n_gps, n_anem
     carry_i[4], carry_i[5] = n_truth, n_ctrl
     carry_i[6], carry_i[7], carry_i[8], carry_i[9] = w_imu, w_att, w_gps, w_anem
 
 
 _FLIGHT_SIG = types.void(
-    _a1, _a1, RHS_FUNCTION_TYPE, RHS_WARM_FUNCTION_TYPE, RHS_C_FUNCTION_TYPE, STEP_FUNCTION_TYPE,
-    _a1, _a1, _i1, _a1, _a2, _a2, _a2,
+    _a1, _a1, RHS_FUNCTION_TYPE, RHS_WARM_FUNCTION_TYPE, STEP_FUNCTION_TYPE, _a1, _a1, _i1, _a1, _a2, _a2, _a2,
     _a2, _a2, _a2, _a2,
     _a2, _a2, _a2, _a2, _a2, _a2, _a2, _i1, _a1,
     _a1, _i1, _a2, types.int64, types.int64,
 )
 
 
-def _batch_kernel_py(X0, P, rhs, rhs_w, rhs_c, step_fn, CS, CP, ICFG, FCFG, EXC, REF, WIND,
+def _batch_kernel_py(X0, P, rhs, rhs_w, step_fn, CS, CP, ICFG, FCFG, EXC, REF, WIND,
                      NZ_IMU, NZ_ATT, NZ_GPS, NZ_ANEM,
                      L_IMU, L_ATT, L_GPS, L_ACT, L_ANEM, L_TRUTH, L_CTRL, COUNTS, STATUS, CARRY_F, CARRY_I, RING):
     for b in prange(X0.shape[0]):
-        _flight_compiled(X0[b], P[b], rhs, rhs_w, rhs_c, step_fn, CS[b], CP[b], ICFG[b], FCFG[b], EXC[b], REF[b],
-                         WIND[b],
+        _flight_compiled(X0[b], P[b], rhs, rhs_w, step_fn, CS[b], CP[b], ICFG[b], FCFG[b], EXC[b], REF[b], WIND[b],
                          NZ_IMU[b], NZ_ATT[b], NZ_GPS[b], NZ_ANEM[b],
                          L_IMU[b], L_ATT[b], L_GPS[b], L_ACT[b], L_ANEM[b], L_TRUTH[b], L_CTRL[b],
                          COUNTS[b], STATUS[b], CARRY_F[b], CARRY_I[b], RING[b], 0, ICFG[b, I_NSTEPS])
 
 
 _BATCH_SIG = types.void(
-    _a2, _a2, RHS_FUNCTION_TYPE, RHS_WARM_FUNCTION_TYPE, RHS_C_FUNCTION_TYPE, STEP_FUNCTION_TYPE,
-    _a2, _a2, _i2, _a2, _a3, _a3, _a3,
+    _a2, _a2, RHS_FUNCTION_TYPE, RHS_WARM_FUNCTION_TYPE, STEP_FUNCTION_TYPE, _a2, _a2, _i2, _a2, _a3, _a3, _a3,
     _a3, _a3, _a3, _a3,
     _a3, _a3, _a3, _a3, _a3, _a3, _a3, _i2, _a2,
     _a2, _i2, _a3,

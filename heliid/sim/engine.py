@@ -88,19 +88,15 @@ def warm_variant(s: FlightSetup):
 
 
 def _warm_mode(rhs_warm) -> int:
-    """icfg[I_WARM]: 2 for the paper model (called through its C pointer variant), 1 other warm, 0 none."""
+    """icfg[I_WARM]: 1 when the flight has a warm-started rhs, else 0."""
+    return int(rhs_warm is not None)
+
+
+def _fn_arg(rhs_warm):
+    """rhs_w for the loop; the paper model's stands in where a flight has none (never called then)."""
     from heliid.model import dynamics
 
-    if rhs_warm is None:
-        return 0
-    return 2 if rhs_warm is dynamics.rhs_warm else 1
-
-
-def _fn_args(rhs_warm):
-    """(rhs_w, rhs_c) for the loop; the paper model's stand in where a flight has none (never called)."""
-    from heliid.model import dynamics
-
-    return (dynamics.rhs_warm if rhs_warm is None else rhs_warm), dynamics.rhs_warm_c
+    return dynamics.rhs_warm if rhs_warm is None else rhs_warm
 
 
 @dataclass
@@ -260,9 +256,9 @@ def _run_one(s: FlightSetup, p: _Prepared, progress: Callable[[float], None] | N
     n_steps = int(p.icfg[L.I_NSTEPS])
     step = n_steps if progress is None else max(int(chunk_steps), 1)
     kernel, fn = L.flight_kernel(), step_function_of(s.controller)
-    rhs_w, rhs_c = _fn_args(p.rhs_warm)
+    rhs_w = _fn_arg(p.rhs_warm)
     for k0 in range(0, n_steps, step):
-        kernel(p.x0, p.pvec, s.rhs, rhs_w, rhs_c, fn, p.cstate, p.cparams, p.icfg, p.fcfg, p.exc, p.ref, p.wind,
+        kernel(p.x0, p.pvec, s.rhs, rhs_w, fn, p.cstate, p.cparams, p.icfg, p.fcfg, p.exc, p.ref, p.wind,
                *p.noise, *logs, counts, status, carry_f, carry_i, ring, k0, min(k0 + step, n_steps))
         if progress is not None:
             progress(min(k0 + step, n_steps) / n_steps)
@@ -315,11 +311,11 @@ def _run_group(setups: list[FlightSetup], preps: list[_Prepared], progress=None)
     CARRY_I = np.zeros((len(preps), L.N_CARRY_I), dtype=np.int64)
     RING = np.zeros((len(preps), max(int(p.icfg[L.I_RING]) for p in preps), L.N_RING))
     s0 = setups[0]
-    rhs_w, rhs_c = _fn_args(preps[0].rhs_warm)
+    rhs_w = _fn_arg(preps[0].rhs_warm)
     # flights handed to threads one at a time (not halves of the chunk): flights that fail early or are
     # shorter do not leave a core idle
     with numba.parallel_chunksize(1):
-        L.batch_kernel()(X0, P, s0.rhs, rhs_w, rhs_c, step_function_of(s0.controller), CS, CP, ICFG, FCFG, EXC, REF,
+        L.batch_kernel()(X0, P, s0.rhs, rhs_w, step_function_of(s0.controller), CS, CP, ICFG, FCFG, EXC, REF,
                          WIND, *NZ, *LOGS, COUNTS, STATUS, CARRY_F, CARRY_I, RING)
     out = []
     for b, (s, p) in enumerate(zip(setups, preps)):

@@ -17,13 +17,8 @@ def _setup(seed=1, duration=4.0):
 
 def test_paper_model_flies_warm_and_matches_the_cold_rhs(monkeypatch):
     s = _setup()
-    assert engine.warm_variant(s) is dynamics.rhs_warm and _Prepared(s).icfg[engine.L.I_WARM] == 2
+    assert engine.warm_variant(s) is dynamics.rhs_warm and _Prepared(s).icfg[engine.L.I_WARM] == 1
     warm = run_setups([s])[0]
-    # the C-pointer call (mode 2) and the array call (mode 1) of the same rhs_warm: bit for bit equal
-    monkeypatch.setattr(engine, "_warm_mode", lambda f: 1)
-    arrays = run_setups([s])[0]
-    for name in ("imu", "attitude", "gps", "actuators", "truth", "controller"):
-        np.testing.assert_array_equal(getattr(warm, name), getattr(arrays, name))
     monkeypatch.setattr(engine, "warm_variant", lambda s: None)
     cold = run_setups([s])[0]
     assert warm.failure is None and cold.failure is None
