@@ -33,7 +33,10 @@ MEASURED = ["phi", "theta", "p", "q", "r", "psi"]  # what the sensors give of th
 TRACKED = ["phi", "theta", "psi"]  # C_out of eq. 23 (ERRATA row 20)
 KINDS = ("hinf_ppc", "lqr", "pid")
 
-DEFAULT_OBSERVER = {"gust_m_s": 1.0, "flap_rad": 0.005, "yaw_int_rad": 0.01, "rate_rad_s": 0.05,
+#: observer process / measurement noise. yaw_int is the yaw gyro's own PI integrator (eq. 17), driven only by
+#: delta_ped (known to the controller) and r (measured): its intensity (1e-4 rad/sqrt(s)) stands for model
+#: error only (servo saturation in a fast turn, gyro bias), so the filter corrects it slowly, from r.
+DEFAULT_OBSERVER = {"gust_m_s": 1.0, "flap_rad": 0.005, "yaw_int_rad": 1e-4, "rate_rad_s": 0.05,
                     "attitude_noise_rad": math.radians(0.1), "gyro_noise_rad_s": 0.005}
 
 
@@ -129,8 +132,19 @@ def feedforward_gain(A, B, F, C_out):
 
 
 def kalman_observer(A, B, E, Cm, h, cfg):
-    """Steady-state discrete Kalman filter on the ZOH model (Ad, Bd, L) at period h (s)."""
+    """Steady-state discrete Kalman filter on the ZOH model (Ad, Bd, L) at period h (s).
+
+    The filter runs on the 8 states other than psi with the measurements phi, theta, p, q, r: psi is a
+    pure output of the attitude dynamics (A's psi column is zero), it is measured and fed back directly,
+    so the filter neither needs it nor may use it. Correcting yaw_int from psi (what a 9-state filter does)
+    is a high-gain psi -> yaw_int_hat -> delta_ped path that took the heading loop as flown down to
+    GM ~1 dB / PM ~7 deg at the r and psi sensors; from r, yaw_int is strongly observable through
+    r' = ... + A[r, yaw_int] yaw_int. L's psi column is zero except L[psi, psi] = 1 (psi_hat = psi).
+    """
     n = A.shape[0]
+    ip = PAPER9_STATES.index("psi")
+    if np.max(np.abs(A[:, ip])) > 1e-9:
+        raise SynthesisError("A depends on psi: the heading-shift form of the attitude controller does not apply")
     Ad, Bd, *_ = cont2discrete((A, B, np.zeros((1, n)), np.zeros((1, B.shape[1]))), h, method="zoh")
     q = np.zeros(n)
     q[PAPER9_STATES.index("a_s")] = q[PAPER9_STATES.index("b_s")] = cfg["flap_rad"] ** 2
@@ -140,9 +154,15 @@ def kalman_observer(A, B, E, Cm, h, cfg):
     Qc = np.diag(q) + (cfg["gust_m_s"] ** 2) * (E @ E.T)
     Qd = Qc * h  # process noise per step (rates per s -> per step)
     ra, rg = cfg["attitude_noise_rad"] ** 2, cfg["gyro_noise_rad_s"] ** 2
-    Rm = np.diag([ra if s in ("phi", "theta", "psi") else rg for s in MEASURED])
-    Pp = sla.solve_discrete_are(Ad.T, Cm.T, Qd + 1e-12 * np.eye(n), Rm)
-    L = Pp @ Cm.T @ np.linalg.inv(Cm @ Pp @ Cm.T + Rm)  # measurement-update gain
+    keep = [i for i in range(n) if i != ip]
+    ym = [k for k, s in enumerate(MEASURED) if s != "psi"]
+    C8 = Cm[np.ix_(ym, keep)]
+    Rm = np.diag([ra if MEASURED[k] in ("phi", "theta") else rg for k in ym])
+    A8, Q8 = Ad[np.ix_(keep, keep)], Qd[np.ix_(keep, keep)]
+    Pp = sla.solve_discrete_are(A8.T, C8.T, Q8 + 1e-12 * np.eye(n - 1), Rm)
+    L = np.zeros((n, Cm.shape[0]))
+    L[np.ix_(keep, ym)] = Pp @ C8.T @ np.linalg.inv(C8 @ Pp @ C8.T + Rm)  # measurement-update gain
+    L[ip, MEASURED.index("psi")] = 1.0
     return Ad, Bd, L
 
 
@@ -300,8 +320,6 @@ def synthesize(model, kind: str = "hinf_ppc", gamma_margin: float = 1.2, gamma: 
     for k, s in enumerate(TRACKED):
         C_out[k, PAPER9_STATES.index(s)] = 1.0
     G = feedforward_gain(A, B, F, C_out)
-    if np.max(np.abs(A[:, PAPER9_STATES.index("psi")])) > 1e-9:
-        raise SynthesisError("A depends on psi: the heading-shift form of the attitude controller does not apply")
     ocfg_s = OuterLoopSettings.from_dict(ocfg)
     check_outer_settings(ocfg_s)
     obs_cfg = {**DEFAULT_OBSERVER, **config.get("observer", {})}

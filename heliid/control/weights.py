@@ -41,7 +41,9 @@ DEFAULT_STATE_ALLOW: dict[str, float] = {
     "psi": 0.05,
 }
 #: allowable deviation per attitude input (rad of servo input)
-DEFAULT_INPUT_ALLOW: dict[str, float] = {"delta_lat": 0.04, "delta_lon": 0.04, "delta_ped": 0.1}
+#: (lat/lon 0.02 rad: with 0.04 the attitude loops were fast enough that the multiloop sensor disk margin
+#: of the loop as flown was 5.7 dB < 6 dB; 0.02 gives >= 6.7 dB on the physical and the demo's model)
+DEFAULT_INPUT_ALLOW: dict[str, float] = {"delta_lat": 0.02, "delta_lon": 0.02, "delta_ped": 0.1}
 CONFIG_SECTIONS = ("weights", "outer", "observer", "navigation", "pid", "synthesis")
 
 
