@@ -7,7 +7,7 @@ mapping profiles in ``logs_schema/profiles/`` then turn source fields into canon
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 import pandas as pd
 
@@ -21,6 +21,7 @@ class RawLog:
     format : "onboard", "csv", "mcap", "ulog" or "dataflash".
     streams : stream name -> DataFrame with a ``time`` column in seconds (source clock) and the source's
         own field names and units. Multi-instance topics stay apart (``sensor_gyro.0``, ``IMU[1]``).
+        A Mapping, not necessarily a dict: the ULog and DataFlash readers build each frame on first access.
     params : source parameters (name -> number or string).
     messages : logged text messages, each {"time": s, "level": str, "text": str}.
     meta : anything else the source says (vehicle type, firmware, start time, ...).
@@ -30,7 +31,7 @@ class RawLog:
     """
 
     format: str
-    streams: dict[str, pd.DataFrame]
+    streams: Mapping[str, pd.DataFrame]
     params: dict[str, Any] = field(default_factory=dict)
     messages: list[dict[str, Any]] = field(default_factory=list)
     meta: dict[str, Any] = field(default_factory=dict)
