@@ -9,6 +9,8 @@ arrays prepared by :mod:`heliid.sim.engine`; nothing here allocates per step.
 The plant is called in one of two ways (``icfg[I_WARM]``): ``rhs(x, u, wind, pvec, xdot)`` (any plant), or
 ``rhs_w(..., warm)`` with a per-flight scratch array carried in ``carry_f`` from call to call (the paper
 model's warm-started inflow solves; chunked runs and batch flights stay bitwise equal to one-piece runs).
+The calls are written out at each site: wrapping them in an ``inline="always"`` helper that receives the
+function objects made every call cost about 75 ns more (measured), as much as a third of the model's rhs.
 
 Per integration step k (t = k dt) the order is:
  1. true measurement vector (positions, NED velocity, attitude, rates, specific force from the
@@ -123,15 +125,6 @@ def _truth_measurement(x, xd, wind, g, row):
     row[18] = wind[2]
 
 
-@njit(cache=True, inline="always")
-def _f(rhs, rhs_w, warm, x, u, wind, pvec, xdot, scr):
-    """One right-hand-side evaluation: the warm-started variant when the flight has one."""
-    if warm:
-        rhs_w(x, u, wind, pvec, xdot, scr)
-    else:
-        rhs(x, u, wind, pvec, xdot)
-
-
 @njit(cache=True)
 def _check_failure(x, t, fcfg, status):
     for i in range(x.shape[0]):
@@ -230,7 +223,10 @@ def _flight_kernel_py(x0, pvec, rhs, rhs_w, step_fn, cstate, cparams, icfg, fcfg
         # until the first controller tick (k = 0) the actuators hold the plant's servo positions
         for i in range(4):
             u[i] = x[15 + i]
-        _f(rhs, rhs_w, warm, x, u, w0, pvec, k1, scr)
+        if warm:
+            rhs_w(x, u, w0, pvec, k1, scr)
+        else:
+            rhs(x, u, w0, pvec, k1)
         # next step at which each group samples (ticks) and at which the ring must hold the truth it will read
         for i in range(6):
             carry_i[i] = 0
@@ -334,7 +330,10 @@ def _flight_kernel_py(x0, pvec, rhs, rhs_w, step_fn, cstate, cparams, icfg, fcfg
                 for j in range(10):
                     log_ctrl[i, 1 + n_clog + j] = refk[j]
                 counts[C_CTRL] = i + 1
-            _f(rhs, rhs_w, warm, x, u, w0, pvec, k1, scr)  # the servo derivatives depend on the new command
+            if warm:
+                rhs_w(x, u, w0, pvec, k1, scr)
+            else:
+                rhs(x, u, w0, pvec, k1)
 
         # --- truth ---
         if k == n_truth:
@@ -358,20 +357,32 @@ def _flight_kernel_py(x0, pvec, rhs, rhs_w, step_fn, cstate, cparams, icfg, fcfg
         _interp_row(wind, fcfg[F_WIND_DT], t + dt, w1, False)
         for j in range(nx):
             xt[j] = x[j] + 0.5 * dt * k1[j]
-        _f(rhs, rhs_w, warm, xt, u, wh, pvec, k2, scr)
+        if warm:
+            rhs_w(xt, u, wh, pvec, k2, scr)
+        else:
+            rhs(xt, u, wh, pvec, k2)
         for j in range(nx):
             xt[j] = x[j] + 0.5 * dt * k2[j]
-        _f(rhs, rhs_w, warm, xt, u, wh, pvec, k3, scr)
+        if warm:
+            rhs_w(xt, u, wh, pvec, k3, scr)
+        else:
+            rhs(xt, u, wh, pvec, k3)
         for j in range(nx):
             xt[j] = x[j] + dt * k3[j]
-        _f(rhs, rhs_w, warm, xt, u, w1, pvec, k4, scr)
+        if warm:
+            rhs_w(xt, u, w1, pvec, k4, scr)
+        else:
+            rhs(xt, u, w1, pvec, k4)
         for j in range(nx):
             x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         if _check_failure(x, t + dt, fcfg, status):
             break
         for j in range(3):
             w0[j] = w1[j]
-        _f(rhs, rhs_w, warm, x, u, w0, pvec, k1, scr)  # next step's first stage (u, wind unchanged)
+        if warm:
+            rhs_w(x, u, w0, pvec, k1, scr)
+        else:
+            rhs(x, u, w0, pvec, k1)
     carry_i[0], carry_i[1], carry_i[2], carry_i[3] = n_imu, n_att, n_gps, n_anem
     carry_i[4], carry_i[5] = n_truth, n_ctrl
     carry_i[6], carry_i[7], carry_i[8], carry_i[9] = w_imu, w_att, w_gps, w_anem
