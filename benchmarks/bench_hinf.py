@@ -9,11 +9,12 @@ Prints
   measured here;
 - the time to fly a 20-minute hover with each of the three controllers (target: < 10 s in total).
 
-Run: python benchmarks/bench_hinf.py   (the machine may be shared: timings are pessimistic)
+Run: python benchmarks/bench_hinf.py [MODEL.json]   (the machine may be shared: timings are pessimistic)
 """
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -129,6 +130,27 @@ def main() -> None:
         print(f"{kind:>9}: {dt:.2f} s for 1200 s flown, failed={r.failed}, "
               f"max horizontal error {np.hypot(tr['pos_n'], tr['pos_e']).max():.3f} m")
     print(f"total {total:.2f} s (target < 10 s)")
+
+    print("\n== margins AS FLOWN (200 Hz discrete controller + observer on the ZOH model; heliid.validate) ==")
+    _flown_margins("physical paper9 at 5 m", model5)
+    if len(sys.argv) > 1:  # e.g. python benchmarks/bench_hinf.py /tmp/dq/MODEL.json (heliid demo --quick)
+        from heliid.ident.model_file import load_model
+
+        _flown_margins(sys.argv[1], load_model(sys.argv[1]))
+
+
+def _flown_margins(label, model):
+    """Worst loop-at-a-time GM / PM and multiloop disk GMs as flown (target >= 6 dB / 45 deg / 6 dB)."""
+    from heliid.control import synthesize
+    from heliid.validate import flown_analysis
+
+    for kind in ("hinf_ppc", "lqr"):
+        la = flown_analysis(model, synthesize(model, kind=kind).to_dict())
+        gm = min(la.loops, key=lambda r: r["gm_db"])
+        pm = min(la.loops, key=lambda r: r["pm_deg"])
+        print(f"{label} {kind:>8}: min GM {gm['gm_db']:.2f} dB ({gm['break']} {gm['channel']}), "
+              f"min PM {pm['pm_deg']:.1f} deg ({pm['break']} {pm['channel']}), disk GM actuator "
+              f"{la.disk['actuator']['disk_gm_db']:.2f} dB / sensor {la.disk['sensor']['disk_gm_db']:.2f} dB")
 
 
 if __name__ == "__main__":
