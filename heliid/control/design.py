@@ -139,7 +139,7 @@ def kalman_observer(A, B, E, Cm, h, cfg):
     so the filter neither needs it nor may use it. Correcting yaw_int from psi (what a 9-state filter does)
     is a high-gain psi -> yaw_int_hat -> delta_ped path that took the heading loop as flown down to
     GM ~1 dB / PM ~7 deg at the r and psi sensors; from r, yaw_int is strongly observable through
-    r' = ... + A[r, yaw_int] yaw_int. L's psi column is zero except L[psi, psi] = 1 (psi_hat = psi).
+    r' = ... + A[r, yaw_int] yaw_int. L's psi column is zero except L[psi, psi] (psi_hat follows psi, see below).
     """
     n = A.shape[0]
     ip = PAPER9_STATES.index("psi")
@@ -162,10 +162,13 @@ def kalman_observer(A, B, E, Cm, h, cfg):
     Pp = sla.solve_discrete_are(A8.T, C8.T, Q8 + 1e-12 * np.eye(n - 1), Rm)
     L = np.zeros((n, Cm.shape[0]))
     L[np.ix_(keep, ym)] = Pp @ C8.T @ np.linalg.inv(C8 @ Pp @ C8.T + Rm)  # measurement-update gain
-    L[ip, MEASURED.index("psi")] = 1.0
+    # psi_hat feeds nothing (psi is fed back as measured, A's psi column is zero): it only follows psi with
+    # a 0.05-s time constant, a stable real controller mode (not deadbeat: a zero pole has no s = ln(z)/h)
+    L[ip, MEASURED.index("psi")] = -math.expm1(-h / PSI_HAT_TAU_S)
     return Ad, Bd, L
 
 
+PSI_HAT_TAU_S = 0.05  # time constant of psi_hat following the psi measurement (s)
 DEFAULT_NAVIGATION = {"gps_rate_hz": 10.0, "gps_pos_noise_m": 0.05, "gps_vel_noise_m_s": 0.05,
                       "accel_psd_m_s2": 0.3}
 
