@@ -34,6 +34,18 @@ from heliid.validate.linear import ATTITUDE_STATES, RATE_STATES, LinearAnalysis,
 __all__ = ["flown_analysis", "has_flown_form", "flown_robustness"]
 
 
+
+def equivalent_s_poles(z: np.ndarray, h: float) -> np.ndarray:
+    """s = ln(z)/h for discrete poles z at sample time h (s), finite for deadbeat poles.
+
+    A pole at z = 0 (exactly or to round-off) is infinitely fast with damping 1; it is reported as a real
+    pole at ln(1e-300)/h (about -1.4e5 rad/s at 200 Hz) so tables, checks and reports stay finite.
+    """
+    z = np.asarray(z).astype(complex)
+    tiny = np.abs(z) < 1e-300
+    z = np.where(tiny, 1e-300 + 0j, z)
+    return np.log(z) / h
+
 def _design(controller) -> dict[str, Any]:
     if isinstance(controller, dict):
         return controller
@@ -93,7 +105,7 @@ def flown_analysis(model, controller, name: str | None = None, n_w: int = 1200,
     A_cl = np.block([[Ad + Bd @ Ky_D @ Cm, Bd @ Ck], [Ky_B @ Cm, Ak]])
     z = np.linalg.eigvals(A_cl)
     stable = bool(np.max(np.abs(z)) < 1.0)
-    s_eq = np.log(z.astype(complex)) / h
+    s_eq = equivalent_s_poles(z, h)
     wn, zeta = _damping(s_eq)
     osc = zeta[np.abs(s_eq.imag) > 1e-9]
     min_zeta = float(osc.min()) if osc.size else float(zeta.min())
@@ -201,7 +213,7 @@ def flown_robustness(model, controller, n: int = 1000, seed: int | None = 0, mod
     z = np.linalg.eigvals(np.concatenate([top, bot], -2))
     rad = np.abs(z).max(-1)
     stable = rad < 1.0
-    s_eq = np.log(z.astype(complex)) / h
+    s_eq = equivalent_s_poles(z, h)
     wn = np.abs(s_eq)
     zeta = np.where(wn > 0, -s_eq.real / np.maximum(wn, 1e-300), 1.0)
     osc = np.where(np.abs(s_eq.imag) > 1e-9, zeta, np.inf).min(-1)
