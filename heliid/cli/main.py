@@ -25,6 +25,9 @@ COMMANDS: dict[str, str] = {
 }
 
 
+HELP_OPTIONS = ["-h", "--help"]
+
+
 class LazyGroup(click.Group):
     def list_commands(self, ctx: click.Context) -> list[str]:
         return list(COMMANDS)
@@ -34,10 +37,14 @@ class LazyGroup(click.Group):
         if target is None:
             return None
         module_name, attr = target.split(":")
-        return getattr(importlib.import_module(module_name), attr)
+        cmd = getattr(importlib.import_module(module_name), attr)
+        # every subcommand answers -h as well as --help; set on the command itself because click caches
+        # a command's help option the first time any context asks for it
+        cmd.context_settings.setdefault("help_option_names", HELP_OPTIONS)
+        return cmd
 
 
-@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=LazyGroup, context_settings={"help_option_names": HELP_OPTIONS})
 @click.version_option(__version__, prog_name="heliid")
 def cli() -> None:
     """heliid: flight logs in, identified models and robust controllers out.
