@@ -165,8 +165,8 @@ def run_demo(out_dir: str | os.PathLike = "heliid-demo", quick: bool = False, se
     res.J_ave = float(fres.fit.J_ave)
     res.cost_per_pair = {k: float(v) for k, v in fres.fit.cost.items()}
     res.parameters = [
-        {"name": p["name"], "value": p["value"], "truth": p.get("truth"), "cr_percent": p.get("cr"),
-         "free": p.get("free", True)}
+        {"name": p["name"], "value": p["value"], "truth": p.get("truth"), "cr_percent": p.get("cr_percent"),
+         "sigma": p.get("cr"), "free": p.get("free", True)}
         for p in model.parameters
     ]
     res.physical = {k: dict(v) for k, v in fres.physical.items()}

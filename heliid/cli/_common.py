@@ -16,6 +16,7 @@ import click
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
+from rich.text import Text
 
 from heliid.errors import HeliidError
 
@@ -84,11 +85,12 @@ def progress_bar(description: str, total: float | None) -> Iterator[Callable[[fl
 
 def print_table(title: str, columns: list[str], rows: list[list[Any]]) -> None:
     """Print a small table to stdout (values already formatted as strings, or numbers)."""
-    table = Table(title=title, title_justify="left")
+    # cells are plain text: units such as "[dB]" must not be read as rich markup
+    table = Table(title=Text(title), title_justify="left")
     for c in columns:
-        table.add_column(c, overflow="fold")
+        table.add_column(Text(c), overflow="fold")
     for r in rows:
-        table.add_row(*[v if isinstance(v, str) else f"{v:.6g}" for v in r])
+        table.add_row(*[Text(v if isinstance(v, str) else f"{v:.6g}") for v in r])
     console.print(table)
 
 

@@ -34,10 +34,13 @@ def _print_summary(res) -> None:
             continue
         truth, value = p["truth"], p["value"]
         err = 100.0 * (value - truth) / abs(truth) if truth else float("nan")
-        rows.append([p["name"], _fmt(value), _fmt(truth), _fmt(err, 2), _fmt(p.get("cr_percent"), 3)])
+        sigma = p.get("sigma")
+        in_sigma = (value - truth) / sigma if sigma else float("nan")
+        rows.append([p["name"], _fmt(value), _fmt(truth), _fmt(err, 2), _fmt(p.get("cr_percent"), 3),
+                     _fmt(in_sigma, 2)])
     print_table("identified paper9 parameters vs the simulator's truth (prior started off: "
                 + ", ".join(f"{k} x{v:g}" for k, v in PRIOR_ERROR.items()) + ")",
-                ["parameter", "identified", "truth", "error %", "CR %"], rows)
+                ["parameter", "identified", "truth", "error %", "CR %", "error / CR"], rows)
     phys_rows = []
     for name, entry in res.physical.items():
         base = name.split("_from_")[0]
@@ -57,9 +60,13 @@ def _print_summary(res) -> None:
     if v:
         tics = ", ".join(f"{k} {t:.2f}" for k, t in v["tic"].items())
         console.print(f"verification on doublets: mean TIC {v['tic_mean']:.3f} (limit {v['tic_limit']}); {tics}")
-    s = res.synthesis
-    if s:
-        console.print("H-infinity: " + ", ".join(f"{k} = {_fmt(val, 6)}" for k, val in s.items()))
+    g = res.synthesis.get("gamma") if isinstance(res.synthesis.get("gamma"), dict) else res.synthesis
+    if g:
+        console.print(f"H-infinity: gamma_opt {_fmt(g.get('gamma_opt'), 6)}, designed for gamma "
+                      f"{_fmt(g.get('gamma'), 6)} (margin {_fmt(g.get('margin'), 3)}), achieved closed-loop norm "
+                      f"{_fmt(g.get('closed_loop_hinf_norm'), 6)}; "
+                      f"the paper's eq. 25 gives {_fmt(g.get('gamma_paper'), 6)}",
+                      markup=False)
     _print_validation(res.validation)
     console.print(f"report: {res.paths.get('report_html')} (Markdown: {res.paths.get('report_md')})")
     console.print("stage times: " + ", ".join(f"{k} {t:.1f} s" for k, t in res.timings_s.items()))
