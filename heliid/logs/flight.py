@@ -79,6 +79,15 @@ class Flight:
         return Flight(tables, dict(self.meta), segs, list(self.quality))
 
 
+def write_table(df: pd.DataFrame, path: str | os.PathLike) -> None:
+    """Write one flight table as Parquet (readable by ``pandas.read_parquet``; index not stored).
+
+    No dictionary encoding and no column statistics: flight tables are numeric samples, for which both
+    cost write time (most of it on the small tables of a short log) and buy nothing on read.
+    """
+    df.to_parquet(path, index=False, use_dictionary=False, write_statistics=False)
+
+
 def write_flight(flight: Flight, path: str | os.PathLike, overwrite: bool = True) -> Path:
     """Write a flight folder atomically (Parquet per table + flight.json). Returns the folder path."""
     path = Path(path)
@@ -91,7 +100,7 @@ def write_flight(flight: Flight, path: str | os.PathLike, overwrite: bool = True
             if "time" not in df.columns:
                 raise ArtifactError(f"table {name!r} has no 'time' column", path)
             fname = f"{name}.parquet"
-            df.to_parquet(tmp / fname, index=False)
+            write_table(df, tmp / fname)
             tables_meta[name] = {"file": fname, "rows": int(len(df)), "columns": [str(c) for c in df.columns]}
         sidecar = {
             "format": FLIGHT_FORMAT,
