@@ -183,24 +183,25 @@ def _decode_str(b: bytes, raw: bool = False) -> Any:
 
 
 def _strings(arr: np.ndarray, raw: bool = False) -> np.ndarray:
-    """Decode a fixed-width bytes column through its unique values (few in practice)."""
+    """Decode a fixed-width bytes column into str objects (cut at the first NUL, like pymavlink)."""
     if raw:  # FILE.Data: keep the bytes (with their NULs), like pymavlink
         full = arr.view(np.dtype((np.void, arr.dtype.itemsize)))
         return np.array([bytes(v) for v in full], dtype=object)
-    uniq, inv = np.unique(arr, return_inverse=True)
-    return _decode_many(uniq)[inv.reshape(-1)]
-
-
-def _decode_many(uniq: np.ndarray) -> np.ndarray:
-    """Fixed-width bytes -> str objects: vectorised UTF-8, per element where that fails or a NUL is inside."""
-    try:
-        out = np.strings.decode(uniq, "utf-8").astype(object)
-    except UnicodeDecodeError:
-        return np.array([_decode_str(bytes(u)) for u in uniq], dtype=object)
-    for i, text in enumerate(out.tolist()):
-        if "\x00" in text:  # trailing NULs are stripped by numpy; cut at an embedded one, like pymavlink
-            out[i] = text.split("\x00", 1)[0]
+    out = np.empty(arr.shape[0], dtype=object)
+    out[:] = _decode_list(arr.tolist())
     return out
+
+
+def _decode_list(items: list[bytes]) -> list[str]:
+    """Bytes (trailing NULs already stripped by numpy) -> str: UTF-8, else latin-1 per value; cut at a NUL.
+
+    A plain comprehension: faster than numpy's vectorised decode (or a unique/inverse pass) at log sizes.
+    """
+    try:
+        out = [b.decode("utf-8") for b in items]
+    except UnicodeDecodeError:
+        return [_decode_str(b) for b in items]
+    return [t if "\x00" not in t else t.split("\x00", 1)[0] for t in out]
 
 
 class _Format:
@@ -234,7 +235,7 @@ def _unpack_fmt_records(buf: np.ndarray, pos: np.ndarray) -> list[tuple[int, int
     dt = np.dtype([("_hdr", "V3"), ("Type", "u1"), ("Length", "u1"), ("Name", "S4"), ("Format", "S16"),
                    ("Columns", "S64")])
     rec = _gather(buf, pos, FMT_LEN).view(dt).reshape(-1)
-    names, fmts, cols = (_decode_many(rec[k]).tolist() for k in ("Name", "Format", "Columns"))
+    names, fmts, cols = (_decode_list(rec[k].tolist()) for k in ("Name", "Format", "Columns"))
     return [(t, ln, n, f, c.split(",") if c else [])
             for t, ln, n, f, c in zip(rec["Type"].tolist(), rec["Length"].tolist(), names, fmts, cols)]
 
