@@ -46,10 +46,17 @@ class OuterLoopSettings:
 
     m: list[float] = field(default_factory=lambda: [1.7, 1.6, 3.5])      # 1/s
     c: list[float] = field(default_factory=lambda: [1.1, 1.1, 1.1])      # 1/s, convergence rate (eq. 27)
-    k: list[float] = field(default_factory=lambda: [0.16, 0.13, 0.06])   # m/s (K = k / ((1 - e^2) tau))
+    # k_z = 0.4, not the paper's 0.06: our u_m is a specific force (m/s^2) mapped to collective by the thrust
+    # model, and with 0.06 the vertical loop (K(0) = k/tau_inf = 0.21 1/s^2 per unit atanh) is too weak for
+    # the 3 m/s fan gust's vertical turbulence: |e_z| reached the clamp in every phase of the paper
+    # scenario (792 of 11600 airborne steps, truth e_z up to 2) - a real funnel exit, not a counting artefact
+    k: list[float] = field(default_factory=lambda: [0.16, 0.13, 0.4])    # m/s (K = k / ((1 - e^2) tau))
     p: list[float] = field(default_factory=lambda: [0.3, 0.4, 0.7])      # 1/s, integral gain (eq. 31)
-    pos_allow_m: list[float] = field(default_factory=lambda: [0.3, 0.3, 0.08])  # steady band -> tau_inf
-    tau0_min: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.4])  # m/s
+    # z: 0.12 m (tau_z_inf = 0.42 m/s, was 0.08 m -> 0.28 m/s): the band |eps_v + m eps_p| <= tau_inf (eq. 29)
+    # must also hold the velocity fluctuation - RTK noise 5 cm + 5 cm/s gives sqrt(0.05^2 + (3.5*0.05)^2)
+    # = 0.18 m/s (1 sigma) on the raw measurement, and the gust adds ~0.15 m/s: 0.28 m/s was < 2 sigma
+    pos_allow_m: list[float] = field(default_factory=lambda: [0.3, 0.3, 0.12])  # steady band -> tau_inf
+    tau0_min: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])  # m/s (z: lift-off transient)
     tau0_factor: float = 1.5
     e_max: float = 0.995            # atanh argument clamp
     # p_i * integral is clamped to integral_share * atanh(e_max): the proportional barrier term can then

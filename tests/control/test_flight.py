@@ -30,8 +30,24 @@ def test_hover_in_fan_gust_holds_position(designs, kind, tmp_path):
     if kind != "pid":
         ct = r.tables["controller"]
         assert {"phi_out", "theta_out", "psi_out", "delta_col", "bound_violations"} <= set(ct.columns)
-        quiet = ct["time"] < 2.0  # before the gust the prescribed bounds hold
-        assert ct["bound_violations"][quiet].max() == 0
+        # the funnel is respected at every step through the 3 m/s gust (eqs. 26-29): no clamped step, |e_i| < 1
+        assert ct["bound_violations"].iloc[-1] == 0 and ct["first_violation_t"].iloc[-1] == -1
+        e_max = designs[kind]["outer"]["e_max"]
+        assert np.abs(ct[["e_x", "e_y", "e_z"]].to_numpy()).max() < e_max
+
+
+def test_undersized_funnel_is_reported_violated(physical_model):
+    from heliid.model import HelicopterParams
+    from heliid.sim import simulate
+    from heliid.sim.wind import fan_gust
+
+    # a 2 cm vertical band (tau_z_inf = 0.07 m/s) is below the RTK noise alone: the bound must be reported broken
+    d = synthesize(physical_model, config={"outer": {"pos_allow_m": [0.3, 0.3, 0.02]}})
+    wind = fan_gust(peak_m_s=3.0, t_on_s=2.0, ramp_s=2.0, hold_s=6.0, duration_s=16.0, seed=1)
+    r = simulate(HelicopterParams.paper(), "hover", wind=wind, controller=load_controller(d), duration_s=16.0, seed=3)
+    ct = r.tables["controller"]
+    assert ct["bound_violations"].iloc[-1] > 0 and ct["first_violation_t"].iloc[-1] >= 0
+    assert np.abs(ct["e_z"].to_numpy()).max() >= d["outer"]["e_max"]
 
 
 def test_still_air_hover_keeps_prescribed_bounds(designs):
