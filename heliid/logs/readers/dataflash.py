@@ -204,6 +204,23 @@ def _decode_list(items: list[bytes]) -> list[str]:
     return [t if "\x00" not in t else t.split("\x00", 1)[0] for t in out]
 
 
+_FORMAT_CACHE: dict[tuple, "_Format"] = {}
+_FORMAT_CACHE_MAX = 4096
+
+
+def _format(type_id: int, length: int, name: str, fmt: str, columns: list[str]) -> "_Format":
+    """The _Format for one FMT definition, shared between logs (ArduPilot's definitions repeat from log to log;
+    a _Format is never modified after construction). Bounded: a hostile stream of distinct FMT records
+    cannot grow it without limit."""
+    key = (type_id, length, name, fmt, tuple(columns))
+    f = _FORMAT_CACHE.get(key)
+    if f is None:
+        f = _Format(type_id, length, name, fmt, columns)
+        if len(_FORMAT_CACHE) < _FORMAT_CACHE_MAX:
+            _FORMAT_CACHE[key] = f
+    return f
+
+
 class _Format:
     """One FMT definition: name, length, format chars, column names, numpy record dtype."""
 
@@ -305,7 +322,7 @@ def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
     def format_at(k: int) -> _Format | None:
         """The layout defined by the FMT record with walk index k (built only for types that have records)."""
         if k not in by_record and k in fmt_def_of:
-            by_record[k] = _Format(*fmt_def_of[k])
+            by_record[k] = _format(*fmt_def_of[k])
         return by_record.get(k)
 
     # Group records by (type, defining FMT record): a counting sort on the type byte, then split by version.
@@ -319,7 +336,8 @@ def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
         idx = order[s:e]
         t = int(styp[s])
         vers = ver[idx]
-        uv = np.unique(vers)
+        v0 = int(vers[0])
+        uv = np.array([v0]) if (vers == v0).all() else np.unique(vers)  # one definition per type: the rule
         for v in uv.tolist():
             sel = idx if uv.size == 1 else idx[vers == v]
             fmt = format_at(v)
@@ -401,8 +419,15 @@ def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
         if t is None:
             untimed.append(name)
             continue
-        bad = ~np.isfinite(t) | (t < 0) | (np.abs(t - ref_t) > _MAX_TIME_US * 1e-6)
-        if bad.any():
+        # Two reductions settle the common case (every time finite, >= 0 and near the median): |t - ref_t| is
+        # largest at the extremes. A NaN makes lo >= 0 false, so any doubt takes the element-wise test.
+        lo, hi = (float(t.min()), float(t.max())) if t.size else (0.0, 0.0)
+        span = _MAX_TIME_US * 1e-6
+        if lo >= 0 and np.isfinite(hi) and hi - ref_t <= span and ref_t - lo <= span:
+            bad = None
+        else:
+            bad = ~np.isfinite(t) | (t < 0) | (np.abs(t - ref_t) > span)
+        if bad is not None and bad.any():
             i = int(np.flatnonzero(bad)[0])
             warn(f"{name}: {int(bad.sum())} record(s) with impossible timestamps dropped (first: {t[i]:.6g} s, "
                  f"log median {ref_t:.6g} s)")
