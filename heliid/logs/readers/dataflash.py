@@ -353,11 +353,16 @@ def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
     # Decode every type into columns (merging versions of the same name and identical layout).
     decoded: dict[str, list[tuple[_Format, dict[str, np.ndarray]]]] = {}
     for fmt, sel in groups:
+        if fmt.name == "FMT":  # already read above; never a stream and not looked up again
+            decoded.setdefault("FMT", [])
+            continue
         rec = _gather(buf, pos[sel], fmt.length).view(fmt.dtype).reshape(-1)
         decoded.setdefault(fmt.name, []).append((fmt, _columns(fmt, rec)))
 
     tables: dict[str, dict[str, np.ndarray]] = {}
     for name, parts in decoded.items():
+        if not parts:
+            continue
         if len(parts) == 1:
             tables[name] = parts[0][1]
             continue
