@@ -29,3 +29,20 @@ def test_cli_reference_is_current():
 
     committed = (ROOT / "docs/cli.md").read_text()
     assert committed == render(), "docs/cli.md is stale: run python -m heliid.cli.reference > docs/cli.md"
+
+
+def test_cli_reference_does_not_depend_on_how_commands_ran_before():
+    """Commands invoked on their own (as some tests do) still render with -h: the reference is stable."""
+    import importlib
+
+    from click.testing import CliRunner
+
+    from heliid.cli.main import COMMANDS
+    from heliid.cli.reference import render
+
+    for target in COMMANDS.values():
+        module, attr = target.split(":")
+        cmd = getattr(importlib.import_module(module), attr)
+        result = CliRunner().invoke(cmd, ["--help"])
+        assert result.exit_code == 0 and "-h, --help" in result.output, target
+    assert (ROOT / "docs/cli.md").read_text() == render()

@@ -20,6 +20,9 @@ from rich.text import Text
 
 from heliid.errors import HeliidError
 
+#: every command answers -h as well as --help, however it is invoked (through the group or on its own)
+CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"]}
+
 console = Console(highlight=False)
 err_console = Console(stderr=True, highlight=False)
 

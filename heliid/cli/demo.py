@@ -8,7 +8,7 @@ from typing import Any
 
 import click
 
-from heliid.cli._common import console, err_console, print_table, user_errors
+from heliid.cli._common import CONTEXT_SETTINGS, console, err_console, print_table, user_errors
 
 STAGES = ("simulate", "import", "identify", "synth", "validate")
 
@@ -112,7 +112,7 @@ def _print_validation(val: dict[str, Any]) -> None:
                 ["", *names], rows)
 
 
-@click.command()
+@click.command(context_settings=CONTEXT_SETTINGS)
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="heliid-demo", show_default=True,
               help="Folder for logs, flight folders, MODEL.json, controllers, validation results and the report.")
 @click.option("--quick", is_flag=True, help="Short flights and campaigns (under a minute; used by the tests).")

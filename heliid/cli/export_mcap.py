@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import click
 
-from heliid.cli._common import console, user_errors
+from heliid.cli._common import CONTEXT_SETTINGS, console, user_errors
 
 
-@click.command(name="export-mcap")
+@click.command(name="export-mcap", context_settings=CONTEXT_SETTINGS)
 @click.argument("flight", type=click.Path(file_okay=False))
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="MCAP file to write.")
 @click.option("--table", "tables", multiple=True, help="Export only this table (repeatable; default: all).")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import click
 
-from heliid.cli._common import console, print_table, progress_bar, user_errors
+from heliid.cli._common import CONTEXT_SETTINGS, console, print_table, progress_bar, user_errors
 from heliid.errors import HeliidError
 
 
@@ -32,7 +32,7 @@ def _fmt(v) -> str:
     return f"{v:.1f}"
 
 
-@click.command(name="identify")
+@click.command(name="identify", context_settings=CONTEXT_SETTINGS)
 @click.argument("flights", nargs=-1, required=True, type=click.Path())
 @click.option("--method", type=click.Choice(["freq", "time", "gust", "verify"]), default="freq", show_default=True,
               help="freq: CIFER-style frequency domain; time/gust/verify: time-domain stage.")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from heliid.cli._common import console, print_table, progress_bar, user_errors
+from heliid.cli._common import CONTEXT_SETTINGS, console, print_table, progress_bar, user_errors
 
 
 def _print_flight(flight, out: str) -> None:
@@ -49,7 +49,7 @@ def _print_flight(flight, out: str) -> None:
         console.print("data quality: no findings")
 
 
-@click.command(name="import-log")
+@click.command(name="import-log", context_settings=CONTEXT_SETTINGS)
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option(
     "--out",

@@ -11,6 +11,7 @@ import importlib
 import click
 
 from heliid import __version__
+from heliid.cli._common import CONTEXT_SETTINGS
 
 #: subcommand name -> "module:function" (a click.Command). One home per command.
 COMMANDS: dict[str, str] = {
@@ -25,9 +26,6 @@ COMMANDS: dict[str, str] = {
 }
 
 
-HELP_OPTIONS = ["-h", "--help"]
-
-
 class LazyGroup(click.Group):
     def list_commands(self, ctx: click.Context) -> list[str]:
         return list(COMMANDS)
@@ -37,14 +35,10 @@ class LazyGroup(click.Group):
         if target is None:
             return None
         module_name, attr = target.split(":")
-        cmd = getattr(importlib.import_module(module_name), attr)
-        # every subcommand answers -h as well as --help; set on the command itself because click caches
-        # a command's help option the first time any context asks for it
-        cmd.context_settings.setdefault("help_option_names", HELP_OPTIONS)
-        return cmd
+        return getattr(importlib.import_module(module_name), attr)
 
 
-@click.group(cls=LazyGroup, context_settings={"help_option_names": HELP_OPTIONS})
+@click.group(cls=LazyGroup, context_settings=CONTEXT_SETTINGS)
 @click.version_option(__version__, prog_name="heliid")
 def cli() -> None:
     """heliid: flight logs in, identified models and robust controllers out.

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import click
 
-from heliid.cli._common import console, user_errors
+from heliid.cli._common import CONTEXT_SETTINGS, console, user_errors
 
 
-@click.command(name="report")
+@click.command(name="report", context_settings=CONTEXT_SETTINGS)
 @click.argument("results_dir", type=click.Path(file_okay=False))
 @click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
               help="HTML file to write (default DIR/report.html); the Markdown goes beside it (.md).")

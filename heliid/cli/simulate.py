@@ -6,7 +6,7 @@ import time
 
 import click
 
-from heliid.cli._common import print_table, progress_bar, user_errors
+from heliid.cli._common import CONTEXT_SETTINGS, print_table, progress_bar, user_errors
 from heliid.errors import HeliidError
 
 WINDS = ("none", "steady", "fan", "dryden", "gust-test")
@@ -52,7 +52,7 @@ def _summary(res, out: str, fmt: str, wall_s: float) -> None:
         print_table("segments", ["kind", "name/axis", "t_start s", "t_end s", "f Hz"], segs[:20])
 
 
-@click.command(name="simulate")
+@click.command(name="simulate", context_settings=CONTEXT_SETTINGS)
 @click.option("--list", "list_", is_flag=True, help="List the manoeuvres and exit.")
 @click.option("--manoeuvre", "-m", default="tischler_sweep", show_default=True, help="Manoeuvre name (see --list).")
 @click.option("--axis", type=click.Choice(["lat", "lon", "ped", "col", "all"]), default=None,

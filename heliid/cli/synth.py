@@ -6,10 +6,10 @@ import math
 
 import click
 
-from heliid.cli._common import console, print_table, user_errors
+from heliid.cli._common import CONTEXT_SETTINGS, console, print_table, user_errors
 
 
-@click.command(name="synth")
+@click.command(name="synth", context_settings=CONTEXT_SETTINGS)
 @click.argument("model_path", metavar="MODEL.json", type=click.Path(dir_okay=False))
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="CONTROLLER.json to write")
 @click.option("--gamma-margin", default=1.2, show_default=True, type=float, help="design at margin * gamma_opt")

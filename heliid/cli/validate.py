@@ -9,7 +9,7 @@ import math
 
 import click
 
-from heliid.cli._common import console, print_table, progress_bar, user_errors
+from heliid.cli._common import CONTEXT_SETTINGS, console, print_table, progress_bar, user_errors
 from heliid.errors import HeliidError
 
 SCENARIO_NAMES = ["paper", "dryden_hover", "attitude_steps", "one_minus_cos_gust"]
@@ -25,7 +25,7 @@ def _f(v, nd=3) -> str:
     return f"{v:.{nd}g}" if isinstance(v, float) else str(v)
 
 
-@click.command(name="validate")
+@click.command(name="validate", context_settings=CONTEXT_SETTINGS)
 @click.option("--model", "model_path", required=True, help="MODEL.json (identified or physical linear model).")
 @click.option("--controller", required=True,
               help="CONTROLLER.json under test (or 'stabilizer' for heliid.sim's baseline stabilizer).")
