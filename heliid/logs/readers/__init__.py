@@ -54,6 +54,16 @@ MAGIC: dict[str, bytes] = {
 _SNIFF_BYTES = 65536
 
 
+def read_file_bytes(path: str | os.PathLike) -> tuple[str, bytes]:
+    """(path as str, the whole file's bytes) for readers that parse from memory; one-line error if unreadable."""
+    spath = os.fspath(path)
+    try:
+        with open(spath, "rb") as f:
+            return spath, f.read()
+    except OSError as exc:
+        raise LogFormatError(f"cannot read file: {exc.strerror or exc}", spath) from None
+
+
 def _looks_like_csv(head: bytes) -> bool:
     """Text (UTF-8, no NUL) whose first line is a header of at least two delimited, non-numeric names."""
     if b"\x00" in head:

@@ -35,6 +35,7 @@ from numba import njit
 
 from heliid.errors import DataLossWarning, DataQualityWarning, LogFormatError
 from heliid.logs.raw import RawLog
+from heliid.logs.readers import read_file_bytes
 from heliid.logs.readers.ulog import LazyStreams
 
 __all__ = ["FORMAT_CHARS", "SID_AXES", "read_dataflash"]
@@ -284,12 +285,7 @@ def _time_of(cols: dict[str, np.ndarray]) -> np.ndarray | None:
 
 def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
     """Read an ArduPilot DataFlash .bin log into a RawLog (see the module docstring)."""
-    spath = os.fspath(path)
-    try:
-        with open(spath, "rb") as f:
-            data = f.read()
-    except OSError as exc:
-        raise LogFormatError(f"cannot read file: {exc.strerror or exc}", spath) from None
+    spath, data = read_file_bytes(path)
     size = len(data)
     if size == 0:
         raise LogFormatError("empty file", spath)

@@ -33,6 +33,7 @@ from numba import njit
 
 from heliid.errors import DataLossWarning, DataQualityWarning, LogFormatError
 from heliid.logs.raw import RawLog
+from heliid.logs.readers import read_file_bytes
 
 __all__ = ["LazyStreams", "NAV_STATE_NAMES", "read_ulog", "ULOG_MAGIC"]
 
@@ -392,12 +393,7 @@ def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
     from pyulog import ULog
     from pyulog.exceptions import ULogException
 
-    spath = os.fspath(path)
-    try:
-        with open(spath, "rb") as f:
-            data = f.read()
-    except OSError as exc:
-        raise LogFormatError(f"cannot read file: {exc.strerror or exc}", spath) from None
+    spath, data = read_file_bytes(path)
     size = len(data)
     if size < 16:
         raise LogFormatError(f"not a ULog file: {size} bytes is shorter than the 16-byte header", spath)
