@@ -12,6 +12,7 @@ flight for its timing.
 
 Run: python benchmarks/bench_ident_time.py   (about 12 minutes on a shared 2-core machine)
      python benchmarks/bench_ident_time.py --gust   (the E' part only, about 9 minutes: the baselines run too)
+     python benchmarks/bench_ident_time.py --only greybox|verify|gust   (one part; comma-separated for several)
 """
 
 from __future__ import annotations
@@ -154,20 +155,28 @@ def bench_gust_hover(peak: float = 1.5) -> None:
               f"figure): {', '.join(f.held) or 'none'}")
 
 
-def bench_greybox() -> None:
+def greybox_flight(seed: int = 5, wind_seed: int = 7, timing: list | None = None):
+    """2 min: take-off, 0.65 m hover with multisines in all axes, landing; light Dryden logged by the anemometer."""
     prof = manoeuvres.paper_profile(120.0)
     ms = manoeuvres.multisine("all", duration_s=120.0, period_s=20.0, height_m=0.65)
     t = np.arange(int(round(120.0 / ms.excitation_dt))) * ms.excitation_dt
     gate = ((t > 22) & (t < 108)).astype(float)
     man = dataclasses.replace(prof, excitation=ms.excitation[: len(t)] * gate[:, None],
                               excitation_dt=ms.excitation_dt, name="paper_profile+multisine")
-    dry = wind.dryden(w20_m_s=LIGHT_W20, height_m=0.65, duration_s=120.0, seed=7)
+    dry = wind.dryden(w20_m_s=LIGHT_W20, height_m=0.65, duration_s=120.0, seed=wind_seed)
     dry = dataclasses.replace(dry, anemometer=True)  # the anemometer logs it (with its noise)
     t0 = time.perf_counter()
-    r = simulate(P, man, wind=dry, seed=5)
-    t_sim = time.perf_counter() - t0
+    r = simulate(P, man, wind=dry, seed=seed)
+    if timing is not None:
+        timing.append(time.perf_counter() - t0)
     assert r.failure is None, r.failure
-    f = r.to_flight()
+    return r.to_flight()
+
+
+def bench_greybox() -> None:
+    timing: list[float] = []
+    f = greybox_flight(timing=timing)
+    t_sim = timing[0]
     names = ["k_beta", "lock_number", "k_lat", "k_lon", "ge_scale"]
     p0 = P.replace(k_beta=P.k_beta * 1.2, lock_number=P.lock_number * 0.85, k_lat=P.k_lat * 1.1,
                    k_lon=P.k_lon * 0.9, ge_scale=P.ge_scale * 0.7)
@@ -185,10 +194,52 @@ def bench_greybox() -> None:
     print(f"    converged: {res.converged} in {res.iterations} iterations; wall time {t_fit:.1f} s "
           f"(target < 60 s; {t_fit / 60:.2f} of it); one simulation of the flight: {t_sim:.2f} s "
           f"(ratio {t_fit / t_sim:.0f}x)")
+    # baselines in the same run: the windows' initial height and velocity from the GPS as logged (smoothed over
+    # 0.1 s, the method before the flight-path reconstruction), and the other CR bounds of the same fit
+    t0 = time.perf_counter()
+    base = GreyBox(p0, names=names, outputs=("phi", "theta", "p", "q", "r", "az"), max_iter=10,
+                   flight_path=False).fit([f], segments=[[(3.0, 110.0)]])
+    t_base = time.perf_counter() - t0
+    print(f"    baseline, GPS as logged (no flight-path reconstruction) [{t_base:.1f} s]: "
+          + ", ".join(f"{n} {100 * (v - tr) / tr:+.2f} % ({abs(v - tr) / c:.2f} CR)"
+                      for n, v, tr, c in zip(names, base.values, truth, base.cr_by("morelli"))) + " (Morelli CR)")
+    print("    |error|/CR of the fit above by other bounds: "
+          + "; ".join(f"{m} " + " ".join(f"{abs(v - tr) / c:.2f}" for v, tr, c in zip(res.values, truth, res.cr_by(m)))
+                      for m in ("fisher", "morelli")))
     ge = fit_ground_effect([f], P.replace(ge_scale=0.7))
     print(f"    ground_effect.fit_ground_effect on the same flight: ge_scale {ge.ge_scale:.3f} +- {ge.cr:.3f} "
           f"(truth 1.000), thrust ratio at z/R {ge.table[1]['z_over_R_low']:.2f}-{ge.table[1]['z_over_R_high']:.2f}: "
           f"measured {ge.table[1]['ratio_measured']:.3f}, model {ge.table[1]['ratio_model']:.3f}")
+
+
+def bench_greybox_calibration(n: int = 6) -> None:
+    """Are the CR bounds honest? The same design flown with n other noise and turbulence seeds: the rms over the
+    seeds of error/CR should be near 1 (and |error|/CR <= 2 in about 95 % of the cases)."""
+    names = ["k_beta", "lock_number", "k_lat", "k_lon", "ge_scale"]
+    p0 = P.replace(k_beta=P.k_beta * 1.2, lock_number=P.lock_number * 0.85, k_lat=P.k_lat * 1.1,
+                   k_lon=P.k_lon * 0.9, ge_scale=P.ge_scale * 0.7)
+    truth = np.array([getattr(P, n) for n in names])
+    z = {"window": [], "morelli": [], "fisher": []}
+    err = []
+    t0 = time.perf_counter()
+    for seed in range(1, n + 1):
+        f = greybox_flight(seed, seed + 50)
+        res = GreyBox(p0, names=names, outputs=("phi", "theta", "p", "q", "r", "az"), max_iter=10).fit(
+            [f], segments=[[(3.0, 110.0)]])
+        err.append(100 * (res.values - truth) / truth)
+        for m in z:
+            z[m].append((res.values - truth) / res.cr_by(m))
+    err = np.array(err)
+    print(f"\n[2b] CR calibration: the grey-box design with {n} other seeds (noise, turbulence) "
+          f"[{time.perf_counter() - t0:.0f} s]")
+    print("    error % mean (sd):  " + ", ".join(f"{nm} {m:+.2f} ({s:.2f})"
+                                             for nm, m, s in zip(names, err.mean(0), err.std(0))))
+    print("    max |error| %:      " + ", ".join(f"{nm} {m:.2f}" for nm, m in zip(names, np.abs(err).max(0))))
+    for m, zz in z.items():
+        zz = np.array(zz)
+        print(f"    {m:8s} CR: rms error/CR " + ", ".join(f"{nm} {v:.2f}" for nm, v in
+                                                      zip(names, np.sqrt(np.mean(zz ** 2, 0))))
+              + f"; cases with |error|/CR > 2: {int((np.abs(zz) > 2).sum())} of {zz.size}")
 
 
 def bench_verify(lin9, tp) -> None:
@@ -232,15 +283,25 @@ def main() -> None:
     # ... with the series servos an identified MODEL.json names (the paper9 structure's known actuators)
     model.extra["structure_definition"] = {"series_actuators": {
         u: list(v) for u, v in get_structure("paper9", params=P).actuators.items()}}
-    for peak in (3.0, 1.5):
-        bench_gust(model, lin9.E, peak)
-    bench_gust(model, lin9.E, 3.0, "two sweeps along the nose")
-    bench_gust_hover()
-    if "--gust" in sys.argv:  # the E' part only
-        print(f"\ntotal {time.perf_counter() - t_all:.0f} s")
-        return
-    bench_greybox()
-    bench_verify(lin9, tp)
+    parts = {"gust", "greybox", "verify"}
+    if "--gust" in sys.argv:  # the E' part only (former switch)
+        parts = {"gust"}
+    if "--only" in sys.argv:  # --only greybox|verify|gust (comma-separated for several)
+        k = sys.argv.index("--only")
+        parts = set(sys.argv[k + 1].split(",")) if k + 1 < len(sys.argv) else set()
+        bad = parts - {"gust", "greybox", "verify"}
+        if bad or not parts:
+            sys.exit(f"--only takes gust, greybox or verify (comma-separated), got {', '.join(sorted(bad)) or 'none'}")
+    if "gust" in parts:
+        for peak in (3.0, 1.5):
+            bench_gust(model, lin9.E, peak)
+        bench_gust(model, lin9.E, 3.0, "two sweeps along the nose")
+        bench_gust_hover()
+    if "greybox" in parts:
+        bench_greybox()
+        bench_greybox_calibration()
+    if "verify" in parts:
+        bench_verify(lin9, tp)
     print(f"\ntotal {time.perf_counter() - t_all:.0f} s")
 
 
