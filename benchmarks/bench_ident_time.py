@@ -242,37 +242,118 @@ def bench_greybox_calibration(n: int = 6) -> None:
               + f"; cases with |error|/CR > 2: {int((np.abs(zz) > 2).sum())} of {zz.size}")
 
 
-def bench_verify(lin9, tp) -> None:
+def _identify_9state(lin9, tp, ms, servos: bool, delay_grid=(0.0, 0.02, 0.04)):
+    """The 9-state model by output error on the multisine flight ``ms``, started from the physical values.
+
+    servos: simulate the structure's known series servos (lat, lon, col), as the frequency-domain fit does
+    and as MODEL.json records them; False is the former bench (servos ignored, delays at the structure's
+    0.02 s start value). Output error holds the input delays (whole samples, 20 ms at 50 Hz), so with the
+    servos they are chosen on a grid by the maximum-likelihood criterion sum(log R)."""
+    from heliid.ident.model_file import IdentifiedModel
+
+    st0 = get_structure("paper9", params=P, linear=lin9)
+    if not servos:
+        st0 = dataclasses.replace(st0, actuators={})
+        delay_grid = (0.02,)
+    tab = flight_table(ms)
+    best = None
+    for tau in delay_grid:
+        st = st0.with_values({q.name: tau for q in st0.params if q.delay_of is not None})
+        st = st.with_free([q.name for q in st.params if q.free and q.delay_of is None])  # delays held
+        u0 = np.array([tp.to_dict()["u"][i] for i in st.inputs])
+        t0 = time.perf_counter()
+        oe = OutputError(st, window_s=5.0).fit(np.asarray(tab["time"]), np.asarray(tab[list(st.inputs)]) - u0,
+                                              np.asarray(tab[list(st.outputs)]))
+        crit = float(np.sum(np.log(oe.R)))
+        if best is None or crit < best[0]:
+            best = (crit, tau, st, oe, time.perf_counter() - t0)
+    _, tau, st, oe, t_oe = best
+    A, B, C, D = oe.matrices
+    sd = {"series_actuators": {u: list(v) for u, v in st.actuators.items()}}
+    ident = IdentifiedModel(A=A, B=B, C=C, D=D, states=list(st.states), inputs=list(st.inputs),
+                            outputs=list(st.outputs), trim=tp.to_dict(), extra={"structure_definition": sd},
+                            input_delay_s=dict(zip(st.inputs, map(float, st.delays(st.values_with(oe.theta))))))
+    return ident, oe, tau, t_oe, sd
+
+
+def bench_verify(lin9, tp, n_sequences: int = 8) -> None:
+    from heliid.sim.verification_flights import VERIFICATION_AMPLITUDE, doublet_sequence
+
     # identify the 9-state model by output error on a multisine flight, verify it on doublets not used
     ms = simulate(P, manoeuvres.multisine("all", duration_s=60.0, height_m=5.0),
                   wind=wind.dryden(w20_m_s=LIGHT_W20, height_m=5.0, duration_s=60.0, seed=21), seed=21).to_flight()
-    st = get_structure("paper9", params=P, linear=lin9)
-    st = st.with_free([q.name for q in st.params if q.free and q.delay_of is None])  # delays held
-    tab = flight_table(ms)
-    u0 = np.array([tp.to_dict()["u"][i] for i in st.inputs])
-    t0 = time.perf_counter()
-    oe = OutputError(st, window_s=5.0).fit(np.asarray(tab["time"]), np.asarray(tab[list(st.inputs)]) - u0,
-                                          np.asarray(tab[list(st.outputs)]))
-    t_oe = time.perf_counter() - t0
-    A, B, C, D = oe.matrices
-    from heliid.ident.model_file import IdentifiedModel
-
-    ident = IdentifiedModel(A=A, B=B, C=C, D=D, states=list(st.states), inputs=list(st.inputs),
-                            outputs=list(st.outputs), trim=tp.to_dict(),
-                            input_delay_s=dict(zip(st.inputs, map(float, st.delays(st.values_with(oe.theta))))))
+    ident, oe, tau, t_oe, sd = _identify_9state(lin9, tp, ms, servos=True)
+    ident0, oe0, _, _, _ = _identify_9state(lin9, tp, ms, servos=False)  # the former bench, same run
     phys = lin9.to_model()
-    print(f"\n[3] verification on doublet flights not used for identification (light Dryden, unmeasured); "
-          f"9-state model by output error on a 60 s multisine ({oe.iterations} iterations, {t_oe:.1f} s)")
+    phys_s = lin9.to_model()
+    phys_s.extra["structure_definition"] = sd  # the true linearization with the same known servos
+    outs = list(ident.outputs)
+    fmt = lambda v: " ".join(f"{o} {v.tic[o]:.3f}" for o in v.outputs)  # noqa: E731
+    print(f"\n[3] verification on flights not used for identification (light Dryden, unmeasured); 9-state model by "
+          f"output error on a 60 s multisine with the known series servos, delays {1000 * tau:.0f} ms (ML over "
+          f"0/20/40 ms) ({oe.iterations} iterations, {t_oe:.1f} s)")
+    print("    identified vs physical (B_lat, A_lon are k_lat, k_lon over tau_mr): "
+          + ", ".join(f"{n} {v:.4g} ({v0:.4g})" for n, v, v0 in zip(oe.names, oe.theta,
+                                                                   get_structure("paper9", params=P,
+                                                                                 linear=lin9).free_vector())))
+    print("    (a) single-axis doublets (manoeuvres.doublet, default amplitudes), TIC per output; max over outputs")
     for k, axis in enumerate(("lat", "lon", "ped")):
         d = simulate(P, manoeuvres.doublet(axis, duration_s=15.0), seed=30 + k,
                      wind=wind.dryden(w20_m_s=LIGHT_W20, height_m=5.0, duration_s=15.0, seed=40 + k)).to_flight()
         for win in (None, 5.0):
             vi = verify(ident, d, window_s=win)
-            vp = verify(phys, d, outputs=list(ident.outputs), window_s=win)
-            print(f"    doublet {axis} (window {win or 'whole 15'} s): identified TIC "
-                  + " ".join(f"{o} {vi.tic[o]:.3f}" for o in vi.outputs)
-                  + f" | max {max(vi.tic.values()):.3f} (target <= 0.25); physical model max TIC "
-                  f"{max(vp.tic.values()):.3f}; white residuals {int(vi.residuals.white.sum())}/{len(vi.outputs)}")
+            vp = verify(phys_s, d, outputs=outs, window_s=win)
+            v0 = verify(ident0, d, window_s=win, actuators=None)
+            vq = verify(phys, d, outputs=outs, window_s=win, actuators=None)
+            print(f"      {axis} (window {win or 'whole 15'} s): identified {fmt(vi)} | max {max(vi.tic.values()):.3f}"
+                  f" (target <= 0.25); physical with servos {fmt(vp)} | max {max(vp.tic.values()):.3f}; white "
+                  f"residuals {int(vi.residuals.white.sum())}/{len(vi.outputs)}")
+            print(f"        baseline (former bench: no servos, delays 0.02 s): identified max "
+                  f"{max(v0.tic.values()):.3f}, physical max {max(vq.tic.values()):.3f}")
+    amps = ", ".join(f"{a} {VERIFICATION_AMPLITUDE[a]:g}" for a in ("lat", "lon", "ped"))
+    print(f"    (b) verification flights: a doublet in each axis in sequence (verification_flights.doublet_sequence: "
+          f"{amps} rad, 0.5 s pulses, 3 s rests), {n_sequences} flights (seeds), the model driven by all "
+          "measured controls, TIC per output over the whole record")
+    rows = {"identified": [], "physical with servos": [], "baseline identified": [], "identified, whole record": [],
+            "physical, whole record": []}
+    for k in range(n_sequences):
+        man = doublet_sequence()
+        d = simulate(P, man, seed=50 + k, wind=wind.dryden(w20_m_s=LIGHT_W20, height_m=5.0,
+                                                           duration_s=man.duration_s, seed=60 + k)).to_flight()
+        for win in (5.0, None):
+            vi = verify(ident, d, window_s=win)
+            vp = verify(phys_s, d, outputs=outs, window_s=win)
+            v0 = verify(ident0, d, window_s=win, actuators=None)
+            if win == 5.0:
+                rows["identified"].append([vi.tic[o] for o in outs])
+                rows["physical with servos"].append([vp.tic[o] for o in outs])
+                rows["baseline identified"].append([v0.tic[o] for o in outs])
+                if k < 3:
+                    print(f"      flight {k} ({man.duration_s:.0f} s, 5 s windows): identified {fmt(vi)} | max "
+                          f"{max(vi.tic.values()):.3f}; physical {fmt(vp)} | max {max(vp.tic.values()):.3f}")
+            else:
+                rows["identified, whole record"].append([vi.tic[o] for o in outs])
+                rows["physical, whole record"].append([vp.tic[o] for o in outs])
+            if win is None and k < 3:
+                print(f"      flight {k} (whole record): identified max {max(vi.tic.values()):.3f} "
+                      f"({max(vi.tic, key=vi.tic.get)}); physical max {max(vp.tic.values()):.3f}")
+    # the same flights with manoeuvres.doublet's sequence (default amplitudes: lon 0.02; 4 s of hover between
+    # doublets): TIC rises with the share of the record in which only the unmeasured turbulence moves theta
+    rows["identified, manoeuvres.doublet seq."] = []
+    rows["physical, manoeuvres.doublet seq."] = []
+    for k in range(n_sequences):
+        man = manoeuvres.doublet(["lat", "lon", "ped"])
+        d = simulate(P, man, seed=50 + k, wind=wind.dryden(w20_m_s=LIGHT_W20, height_m=5.0,
+                                                           duration_s=man.duration_s, seed=60 + k)).to_flight()
+        rows["identified, manoeuvres.doublet seq."].append([verify(ident, d, window_s=5.0).tic[o] for o in outs])
+        rows["physical, manoeuvres.doublet seq."].append([verify(phys_s, d, outputs=outs, window_s=5.0).tic[o]
+                                                          for o in outs])
+    for name, r in rows.items():
+        r = np.array(r)
+        label = f"{name:36s}" + ("" if "whole" in name else " (5 s windows)")
+        print(f"      {label}: mean TIC " + " ".join(f"{o} {v:.3f}" for o, v in zip(outs, r.mean(0)))
+              + f"; max over outputs per flight: mean {r.max(1).mean():.3f}, worst {r.max():.3f}; flights with max "
+              f"> 0.25: {int((r.max(1) > 0.25).sum())} of {len(r)}")
 
 
 def main() -> None:

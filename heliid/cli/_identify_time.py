@@ -140,6 +140,11 @@ def run_time(**opts: Any) -> None:
                             extra={"fit": {"method": "time-domain output error", "window_s": 5.0,
                                            "iterations": res.iterations, "converged": res.converged,
                                            "noise_rms": np.sqrt(res.R).tolist()},
+                                   # the known series servos the fit simulated (verify simulates them too)
+                                   "structure_definition": {
+                                       "name": st.name, "states": list(st.states), "inputs": list(st.inputs),
+                                       "outputs": list(st.outputs), "hidden_states": list(st.hidden),
+                                       "series_actuators": {k: list(v) for k, v in st.actuators.items()}},
                                    "provenance": {"flights": [str(p) for p in opts["flights"]]}})
     model.save(opts.get("out") or "MODEL.json")
     print_table(f"{name}: output-error estimates", ["parameter", "value", "CR %"],

@@ -67,8 +67,8 @@ import numpy as np
 import pandas as pd
 
 from heliid.errors import IdentificationError
-from heliid.ident.time import OutputError, as_structure
-from heliid.ident.verify import VerificationResult, flight_table, verify
+from heliid.ident.time import OutputError, as_structure, with_actuators
+from heliid.ident.verify import VerificationResult, flight_table, series_actuators, verify
 
 __all__ = ["WIND_BODY", "NoWindMeasurementError", "require_wind", "body_wind", "physical_e", "GustFit", "GustResult",
            "fit_e_time", "fit_e_frequency", "default_free", "identify_gust", "relative_frobenius",
@@ -540,44 +540,6 @@ def actuator_response(w_rad_s: np.ndarray, inputs: Sequence[str], actuators: dic
             wn, zeta, order = (float(v) for v in actuators[u])
             out[:, k] = wn / (s + wn) if int(order) == 1 else wn ** 2 / (s ** 2 + 2 * zeta * wn * s + wn ** 2)
     return out
-
-
-def series_actuators(model: Any) -> dict[str, tuple[float, float, int]]:
-    """The known series servos of an IdentifiedModel (``extra["structure_definition"]["series_actuators"]``,
-    written by the frequency-domain identification), {} when it has none."""
-    sd = (getattr(model, "extra", None) or {}).get("structure_definition") or {}
-    return {k: tuple(v) for k, v in (sd.get("series_actuators") or {}).items() if k in model.inputs}
-
-
-def with_actuators(A, B, C, inputs: Sequence[str], actuators: dict | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """State-space model with the known series servos as extra states after the model's own:
-    order 1 ``s' = wn (u - s)``, order 2 ``s'' = wn^2 (u - s) - 2 zeta wn s'``; the servo position drives the
-    input's column of B. Returns (A, B, C) augmented (C with zero columns for the servo states)."""
-    A, B, C = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, C))
-    if not actuators or not any(u in actuators for u in inputs):
-        return A, B, C
-    n, m = B.shape
-    blocks = []
-    for k, u in enumerate(inputs):
-        if u in actuators:
-            wn, zeta, order = (float(v) for v in actuators[u])
-            blocks.append((k, wn, zeta, 1 if int(order) == 1 else 2))
-    na = n + sum(b[3] for b in blocks)
-    Aa = np.zeros((na, na))
-    Ba = np.zeros((na, m))
-    Aa[:n, :n] = A
-    Ba[:n] = B
-    i = n
-    for k, wn, zeta, order in blocks:
-        Aa[:n, i] = B[:, k]  # the servo position drives the plant
-        Ba[:n, k] = 0.0
-        if order == 1:
-            Aa[i, i], Ba[i, k] = -wn, wn
-        else:
-            Aa[i, i + 1] = 1.0
-            Aa[i + 1, i], Aa[i + 1, i + 1], Ba[i + 1, k] = -wn * wn, -2 * zeta * wn, wn * wn
-        i += order
-    return Aa, Ba, np.hstack([C, np.zeros((C.shape[0], na - n))])
 
 
 def remove_controls(tables: Sequence[pd.DataFrame], A, B, C, D, inputs: Sequence[str], outputs: Sequence[str],

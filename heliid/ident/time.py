@@ -48,6 +48,7 @@ __all__ = [
     "regress",
     "stepwise_regression",
     "smooth_derivative",
+    "with_actuators",
     "EquationError",
     "EquationErrorResult",
     "LinearStructure",
@@ -317,9 +318,43 @@ class LinearStructure:
     inputs: list[str] | None = None
     outputs: list[str] | None = None
     input_delay_s: np.ndarray | None = None  # per input, applied by OutputError as a whole-sample shift
+    #: known servo dynamics in series with inputs, not identified: {input: (wn_rad_s, zeta, order)} (the
+    #: frequency-domain Structure's ``actuators``, MODEL.json's ``structure_definition.series_actuators``)
+    actuators: dict | None = None
 
     def abcd(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return tuple(np.atleast_2d(np.asarray(m, dtype=float)) for m in self.func(np.asarray(theta, float)))
+
+
+def with_actuators(A, B, C, inputs: Sequence[str], actuators: dict | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """State-space model with the known series servos as extra states after the model's own:
+    order 1 ``s' = wn (u - s)``, order 2 ``s'' = wn^2 (u - s) - 2 zeta wn s'``; the servo position drives the
+    input's column of B. Returns (A, B, C) augmented (C with zero columns for the servo states)."""
+    A, B, C = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, C))
+    if not actuators or not any(u in actuators for u in inputs):
+        return A, B, C
+    n, m = B.shape
+    blocks = []
+    for k, u in enumerate(inputs):
+        if u in actuators:
+            wn, zeta, order = (float(v) for v in actuators[u])
+            blocks.append((k, wn, zeta, 1 if int(order) == 1 else 2))
+    na = n + sum(b[3] for b in blocks)
+    Aa = np.zeros((na, na))
+    Ba = np.zeros((na, m))
+    Aa[:n, :n] = A
+    Ba[:n] = B
+    i = n
+    for k, wn, zeta, order in blocks:
+        Aa[:n, i] = B[:, k]  # the servo position drives the plant
+        Ba[:n, k] = 0.0
+        if order == 1:
+            Aa[i, i], Ba[i, k] = -wn, wn
+        else:
+            Aa[i, i + 1] = 1.0
+            Aa[i + 1, i], Aa[i + 1, i + 1], Ba[i + 1, k] = -wn * wn, -2 * zeta * wn, wn * wn
+        i += order
+    return Aa, Ba, np.hstack([C, np.zeros((C.shape[0], na - n))])
 
 
 def _mfg_to_abcd(mats: tuple) -> tuple[np.ndarray, ...]:
@@ -346,7 +381,8 @@ def as_structure(obj: Any, names: Sequence[str] | None = None, theta0: Sequence[
         st = obj.with_free([n for n in obj.free_names if n not in delay_names])
         return LinearStructure(lambda th: st.state_space(st.values_with(th)), list(st.free_names),
                                np.asarray(st.free_vector(), dtype=float), list(st.states), list(st.inputs),
-                               list(st.outputs), np.asarray(st.delays(), dtype=float))
+                               list(st.outputs), np.asarray(st.delays(), dtype=float),
+                               dict(getattr(st, "actuators", None) or {}) or None)
     get = lambda *keys: next((getattr(obj, k) for k in keys if hasattr(obj, k)), None)  # noqa: E731
     pnames = names if names is not None else get("parameter_names", "names", "param_names")
     if callable(pnames):
@@ -368,8 +404,12 @@ def as_structure(obj: Any, names: Sequence[str] | None = None, theta0: Sequence[
 
 def matrix_structure(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray | None = None,
                      free: Sequence[tuple[str, int, int]] | str = "nonzero", states: Sequence[str] | None = None,
-                     inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None) -> LinearStructure:
+                     inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
+                     actuators: dict | None = None) -> LinearStructure:
     """A structure whose parameters are chosen entries of numeric matrices (the rest held).
+
+    ``actuators`` are known series servos ({input name: (wn_rad_s, zeta, order)}, see
+    :class:`LinearStructure`); they need ``inputs``.
 
     ``free`` is a list of (matrix, row, col) with matrix "A" or "B", or "nonzero" (every non-zero entry of
     A and B). Parameter names are ``A[state,state]`` / ``B[state,input]`` when names are given.
@@ -390,7 +430,8 @@ def matrix_structure(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray 
             (Ai if k == "A" else Bi)[i, j] = v
         return Ai, Bi, C, D
 
-    st = LinearStructure(func, names, theta0, sn, inn, list(outputs) if outputs else None)
+    st = LinearStructure(func, names, theta0, sn, inn, list(outputs) if outputs else None,
+                         actuators=dict(actuators) if actuators else None)
     st.free = free  # type: ignore[attr-defined]
     return st
 
@@ -756,11 +797,14 @@ class OutputError:
 
     # ------------------------------------------------------------ pieces
     def _predict(self, theta, u, y, dt, windows, wts):
-        A, B, C, D = self.structure.abcd(theta)
-        n, m = B.shape
-        if C.shape[0] != y.shape[1] or m != u.shape[1]:
-            raise IdentificationError(f"structure has {m} inputs and {C.shape[0]} outputs; data has "
+        A0, B0, C0, D = self.structure.abcd(theta)
+        m = B0.shape[1]
+        if C0.shape[0] != y.shape[1] or m != u.shape[1]:
+            raise IdentificationError(f"structure has {m} inputs and {C0.shape[0]} outputs; data has "
                                       f"{u.shape[1]} inputs and {y.shape[1]} outputs")
+        # known series servos simulated as extra states after the structure's own (not identified)
+        A, B, C = self._augment(A0, B0, C0)
+        n = A.shape[0]
         Phi, Gall = discretize(A, np.hstack([B, np.eye(n)]), dt)
         Gam, Gb = np.ascontiguousarray(Gall[:, :m]), np.ascontiguousarray(Gall[:, m:])
         C, D = np.ascontiguousarray(C), np.ascontiguousarray(D)
@@ -780,7 +824,16 @@ class OutputError:
         beta = _solve_psd(Nm, rhs, order=order)
         yhat = yf.copy()
         _linear_apply(Phi, Gb, C, st, en, beta, self.estimate_x0, self.state_bias, self.output_bias, yhat)
-        return yhat, beta, (A, B, C, D)
+        return yhat, beta, (A0, B0, C0, D)
+
+    def _augment(self, A, B, C):
+        act = self.structure.actuators
+        if not act:
+            return A, B, C
+        inputs = self.structure.inputs
+        if not inputs:
+            raise IdentificationError("a structure with series actuators needs input names")
+        return with_actuators(A, B, C, inputs, act)
 
     def fit(self, t: np.ndarray, u: np.ndarray, y: np.ndarray,
             segments: Sequence[tuple[int, int]] | None = None) -> OutputErrorResult:
@@ -885,7 +938,7 @@ class OutputError:
             cov_free = np.zeros((0, 0))
         cov = np.zeros((len(theta), len(theta)))
         cov[np.ix_(free, free)] = cov_free
-        n = mats[0].shape[0]
+        n = self._augment(*mats[:3])[0].shape[0]  # with the series servos' states, after the structure's own
         W = len(windows)
         x0s = beta[: n * W].reshape(W, n) if self.estimate_x0 else np.zeros((W, n))
         bx = beta[n * W: n * W + n] if self.state_bias else np.zeros(n)

@@ -37,7 +37,7 @@ from heliid.errors import DataQualityWarning, IdentificationError
 from heliid.ident.time import OutputError, matrix_structure
 
 __all__ = ["tic", "j_rms", "residual_analysis", "ResidualAnalysis", "verify", "VerificationResult",
-           "flight_table", "sensor_latencies", "shift_by_latency", "TIC_LIMIT"]
+           "flight_table", "sensor_latencies", "shift_by_latency", "series_actuators", "TIC_LIMIT"]
 
 TIC_LIMIT = 0.3
 ANGLE_CHANNELS = {"phi", "theta", "psi", "p", "q", "r", "a_s", "b_s"}
@@ -286,6 +286,13 @@ def flight_table(flight: Any, t_start: float | None = None, t_end: float | None 
     return out
 
 
+def series_actuators(model: Any) -> dict[str, tuple[float, float, int]]:
+    """The known series servos of an IdentifiedModel (``extra["structure_definition"]["series_actuators"]``,
+    written by the frequency-domain identification), {} when it has none."""
+    sd = (getattr(model, "extra", None) or {}).get("structure_definition") or {}
+    return {k: tuple(v) for k, v in (sd.get("series_actuators") or {}).items() if k in model.inputs}
+
+
 def _model_trim(model: Any, kind: str, names: Sequence[str]) -> np.ndarray:
     tr = (getattr(model, "trim", None) or {}).get(kind, {}) or {}
     return np.array([float(tr.get(n, 0.0)) for n in names])
@@ -293,14 +300,18 @@ def _model_trim(model: Any, kind: str, names: Sequence[str]) -> np.ndarray:
 
 def verify(model: Any, flight: Any, outputs: Sequence[str] | None = None, t_start: float | None = None,
            t_end: float | None = None, window_s: float | None | str = "auto", tic_limit: float = TIC_LIMIT,
-           state_bias: bool = True, max_lag: int = 25, hold: str = "zoh", rate_hz: float | None = 50.0
-           ) -> VerificationResult:
+           state_bias: bool = True, max_lag: int = 25, hold: str = "zoh", rate_hz: float | None = 50.0,
+           actuators: dict | str | None = "model") -> VerificationResult:
     """Verify ``model`` (an IdentifiedModel) on ``flight`` (Flight or uniform DataFrame), see module docstring.
 
     outputs : model outputs to compare (default: every model output the flight measures).
     window_s : re-initialisation window (s); "auto" picks 5 s for unstable models, None = whole segment.
     hold : how inputs behave between samples: "zoh" (logged actuator commands, piecewise constant) or
         "linear" (samples of a continuous signal); see :func:`heliid.ident.time.simulate_linear`.
+    actuators : known servo dynamics in series with the inputs, {input: (wn_rad_s, zeta, order)}; "model"
+        (default) takes the model's own (:func:`series_actuators`: MODEL.json's
+        ``structure_definition.series_actuators``, which the frequency-domain fit identified the model with),
+        None or {} simulates without.
     """
     df = flight_table(flight, t_start, t_end, rate_hz)
     outs = [o for o in (outputs or model.outputs)]
@@ -325,7 +336,11 @@ def verify(model: Any, flight: Any, outputs: Sequence[str] | None = None, t_star
     if window_s == "auto":
         window_s = 5.0 if np.max(np.linalg.eigvals(model.A).real) > 0.05 else None
     delays = [float(model.input_delay_s.get(i, 0.0)) for i in model.inputs]
-    st = matrix_structure(model.A, model.B, C, D, free=[], states=model.states, inputs=model.inputs, outputs=outs)
+    act = series_actuators(model) if isinstance(actuators, str) and actuators == "model" else (actuators or None)
+    if act:
+        notes.append("simulated with the known series servos of " + ", ".join(sorted(act)))
+    st = matrix_structure(model.A, model.B, C, D, free=[], states=model.states, inputs=model.inputs, outputs=outs,
+                          actuators=act)
     res = OutputError(st, window_s=window_s, state_bias=state_bias, input_delay_s=delays,
                       hold=hold).fit(t, u, y)
     ok = np.all(np.isfinite(res.y_hat), axis=1)

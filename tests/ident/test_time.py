@@ -184,3 +184,35 @@ def test_discretize_matches_scipy_expm():
     E = scipy.linalg.expm(M * 0.02)
     np.testing.assert_allclose(Phi, E[:9, :9], rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(Gam, E[:9, 9:], rtol=1e-12, atol=1e-13)
+
+
+def _servo_filtered(u, dt, wn, zeta):
+    """The input through a second-order servo wn^2 / (s^2 + 2 zeta wn s + wn^2), by scipy (the oracle)."""
+    import scipy.signal
+
+    sys = scipy.signal.TransferFunction([wn * wn], [1.0, 2 * zeta * wn, wn * wn])
+    t = np.arange(len(u)) * dt
+    return scipy.signal.lsim(sys, u.ravel(), t)[1][:, None]
+
+
+@pytest.mark.parametrize("with_servo", [True, False])
+def test_output_error_with_known_series_servo(with_servo):
+    # the plant is driven through a known servo (8 rad/s, inside the band of the input): with the servo in
+    # the structure the plant's parameters are recovered; ignoring it biases them far beyond their bounds
+    rng = np.random.default_rng(6)
+    tf = np.arange(0, 30.0, 1e-3)
+    u = np.atleast_2d(multisine(tf, rng)).reshape(-1, 1)
+    us = _servo_filtered(u, 1e-3, 8.0, 0.6)
+    y = simulate_linear(A2, B2, C2, D2, us, 1e-3)[::20] + rng.normal(0.0, [0.002, 0.01], (len(tf[::20]), 2))
+    t, u = tf[::20], u[::20]
+    st = matrix_structure(A2 * 1.3, B2 * 0.8, C2, D2, inputs=["u0"],
+                          actuators={"u0": (8.0, 0.6, 2)} if with_servo else None)
+    res = OutputError(st).fit(t, u, y)
+    z = (res.theta - TRUE2) / res.cr
+    if with_servo:
+        assert res.converged
+        assert np.all(np.abs(z) < 3), z
+        assert res.x0s.shape[1] == 4  # the servo's position and rate follow the structure's states
+        assert res.A.shape == (2, 2)  # the matrices are the structure's own
+    else:
+        assert np.max(np.abs(z)) > 10, z

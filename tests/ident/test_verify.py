@@ -110,3 +110,46 @@ def test_verify_bad_inputs():
         verify(_model(A, B), _flight(A, B), t_start=1e6)
     res = verify(_model(A, B), _flight(A, B).drop(columns=["q"]), window_s=None)
     assert res.outputs == ["theta"] and "not measured" in res.notes[0]
+
+
+def test_verify_simulates_the_models_series_servos():
+    import scipy.signal
+
+    df = _flight(A, B)
+    # the same flight flown through a known servo (10 rad/s) in series with the input
+    servo = scipy.signal.TransferFunction([100.0], [1.0, 12.0, 100.0])
+    tf = np.arange(0, 40.0, 1e-3)
+    u = np.interp(tf, df["time"], df["delta_lon"] - 0.01)
+    u = np.where(np.isclose(np.round(tf / 0.02) * 0.02, tf), u, np.nan)
+    u = pd.Series(u).ffill().to_numpy()  # the logged command held between the 50 Hz samples
+    us = scipy.signal.lsim(servo, u, tf)[1]
+    y = simulate_linear(A, B, C, np.zeros((2, 1)), us[:, None], 1e-3)[::20]
+    rng = np.random.default_rng(1)
+    df = df.assign(theta=y[:, 0] + rng.normal(0, 0.0005, len(y)) + 0.02, q=y[:, 1] + rng.normal(0, 0.003, len(y)))
+    m = _model(A, B)
+    m.extra["structure_definition"] = {"series_actuators": {"delta_lon": [10.0, 0.6, 2]}}
+    with_servo = verify(m, df, window_s=None)
+    without = verify(m, df, window_s=None, actuators=None)
+    assert any("series servos of delta_lon" in n for n in with_servo.notes)
+    assert with_servo.tic["q"] < 0.5 * without.tic["q"], (with_servo.tic, without.tic)
+    assert with_servo.rms_error["q"] == pytest.approx(0.003, rel=0.2)
+
+
+def test_doublet_sequence_verification_flight():
+    from heliid.errors import ParameterError
+    from heliid.sim.verification_flights import VERIFICATION_AMPLITUDE, doublet_sequence
+
+    m = doublet_sequence(("lat", "lon", "ped"), pulse_s=0.5, rest_s=3.0, lead_s=2.0)
+    assert m.duration_s == pytest.approx(2.0 + 3 * (1.0 + 3.0))
+    assert [s["axis"] for s in m.segments] == ["lat", "lon", "ped"]
+    t = np.array([2.25, 2.75, 3.5, 6.25, 6.75, 10.25, 10.75, 12.0])
+    e = m.excitation_at(t)
+    a = VERIFICATION_AMPLITUDE
+    expected = np.zeros((len(t), 4))
+    expected[0, 0], expected[1, 0] = a["lat"], -a["lat"]
+    expected[3, 1], expected[4, 1] = a["lon"], -a["lon"]
+    expected[5, 2], expected[6, 2] = a["ped"], -a["ped"]
+    np.testing.assert_allclose(e, expected)
+    assert doublet_sequence("col", amplitudes={"col": 0.001}).excitation.max() == pytest.approx(0.001)
+    with pytest.raises(ParameterError, match="unknown axis"):
+        doublet_sequence(("lat", "yaw"))
