@@ -8,6 +8,10 @@ Tables use the canonical channel names of ``logs_schema/channels.json`` (SI unit
 - ``velocity`` time, u, v, w: body velocity estimate, GPS velocity rotated by the latest attitude sample
 - ``actuators`` time, delta_lat, delta_lon, delta_ped, delta_col: what was commanded (controller plus
   excitation, after the limits), at the controller rate
+- ``excitation`` time, exc_lat, exc_lon, exc_ped, exc_col: the manoeuvre's excitation the loop added to each
+  command at those same ticks (before the limits; :func:`applied_excitation`, the loop's interpolation
+  repeated exactly), the instrument of the frequency-domain identification (ArduPilot logs its SystemID
+  injection likewise, SIDD.Targ)
 - ``wind`` time, wind_n, wind_e, wind_d: the anemometer (only when the wind field has one)
 - ``truth`` time, the 23 model states (``STATE_NAMES``), height, vel_n, vel_e, vel_d, ax, ay, az, wind_n,
   wind_e, wind_d: the true values, never seen by the controller
@@ -26,7 +30,8 @@ import pandas as pd
 from heliid.sim.controller import INPUT_NAMES, REF_CHANNELS
 
 TRUTH_EXTRA = ["height", "vel_n", "vel_e", "vel_d", "ax", "ay", "az", "wind_n", "wind_e", "wind_d"]
-MEASURED_TABLES = ("imu", "attitude", "gps", "velocity", "actuators", "wind")
+MEASURED_TABLES = ("imu", "attitude", "gps", "velocity", "actuators", "excitation", "wind")
+EXCITATION_NAMES = ["exc_lat", "exc_lon", "exc_ped", "exc_col"]
 
 
 @dataclass
@@ -146,8 +151,31 @@ def body_velocity(gps: pd.DataFrame, att: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame({"time": t, "u": u, "v": v, "w": w})
 
 
-def build_tables(raw, state_names, log_channels) -> dict[str, pd.DataFrame]:
-    """DataFrames from the loop's arrays (heliid.sim.engine.RawFlight)."""
+def applied_excitation(times, excitation: np.ndarray, excitation_dt: float) -> np.ndarray:
+    """The excitation (n, 4) the compiled loop adds to the commands at controller times ``times`` (s).
+
+    The loop's own arithmetic (``heliid.sim._loop._grid_pos`` on the excitation with its appended zero row):
+    s = t / dt; row 0 at or before s = 0; linear interpolation between rows i and i + 1 inside; zero from the
+    appended row on. Elementwise IEEE operations in the same order, so the values are bit for bit those
+    applied (tested against an open-loop flight with zero commands).
+    """
+    t = np.asarray(times, dtype=np.float64)
+    exc = np.vstack([np.ascontiguousarray(excitation, dtype=np.float64).reshape(-1, 4), np.zeros((1, 4))])
+    n = exc.shape[0]
+    s = t / float(excitation_dt)
+    out = np.zeros((len(t), 4))
+    inside = (s > 0.0) & (s < n - 1)
+    i = s[inside].astype(np.int64)
+    f = (s[inside] - i)[:, None]
+    out[inside] = exc[i] + f * (exc[i + 1] - exc[i])
+    out[s <= 0.0] = exc[0]
+    return out
+
+
+def build_tables(raw, state_names, log_channels, excitation: np.ndarray | None = None,
+                 excitation_dt: float | None = None) -> dict[str, pd.DataFrame]:
+    """DataFrames from the loop's arrays (heliid.sim.engine.RawFlight); with the manoeuvre's ``excitation``
+    grid (rad, 4 columns, step ``excitation_dt`` s) also the ``excitation`` table at the actuator times."""
     t = {
         "imu": _frame(raw.imu, ["time", "p", "q", "r", "ax", "ay", "az"]),
         "attitude": _frame(raw.attitude, ["time", "phi", "theta", "psi"]),
@@ -157,6 +185,10 @@ def build_tables(raw, state_names, log_channels) -> dict[str, pd.DataFrame]:
     t["gps"] = gps
     t["velocity"] = body_velocity(gps, t["attitude"])
     t["actuators"] = _frame(raw.actuators, ["time", *INPUT_NAMES])
+    if excitation is not None:
+        ta = raw.actuators[:, 0]
+        t["excitation"] = _frame(np.column_stack([ta, applied_excitation(ta, excitation, excitation_dt)]),
+                                 ["time", *EXCITATION_NAMES])
     if raw.wind is not None:
         t["wind"] = _frame(raw.wind, ["time", "wind_n", "wind_e", "wind_d"])
     t["truth"] = _frame(raw.truth, ["time", *state_names, *TRUTH_EXTRA])

@@ -123,7 +123,7 @@ def _prepare(params=None, manoeuvre: Manoeuvre | str = "hover", wind: WindField 
 def _finish(raw, ctx: _Context) -> SimResult:
     from heliid.model import STATE_NAMES
 
-    tables = build_tables(raw, list(STATE_NAMES), ctx.log_channels)
+    tables = build_tables(raw, list(STATE_NAMES), ctx.log_channels, ctx.setup.excitation, ctx.setup.excitation_dt)
     segs = ctx.segments
     if raw.failure is not None:
         tf = raw.failure["time"]

@@ -115,6 +115,27 @@ def test_logged_actuators_are_stabilizer_output_plus_excitation():
     assert lat.max() - lat.min() > 0.03
 
 
+def test_excitation_table_is_what_the_loop_added_bit_for_bit():
+    """Open loop with zero commands: the logged actuators are the excitation alone (inside the limits), so the
+    ``excitation`` table (computed outside the loop) must equal them exactly; it is also on the uniform grid."""
+    m = manoeuvres.multisine(duration_s=0.8, period_s=0.4, lead_s=0.1, tail_s=0.1, f_max_hz=20.0)
+    r = simulate(PAPER, m, controller=OpenLoop(), duration_s=0.6, seed=1)
+    assert not r.failed, r.failure
+    act = r.tables["actuators"].to_numpy()
+    exc = r.tables["excitation"]
+    assert list(exc.columns) == ["time", "exc_lat", "exc_lon", "exc_ped", "exc_col"]
+    assert np.all(np.abs(exc.to_numpy()[:, 1:]).max(axis=0) > 0.003)  # every axis excited
+    np.testing.assert_array_equal(exc.to_numpy(), act)
+    # beyond the manoeuvre's grid the loop adds zero, as applied_excitation says
+    from heliid.sim.result import applied_excitation
+
+    t = np.array([-1.0, 0.0, m.duration_s + 1.0])
+    np.testing.assert_array_equal(applied_excitation(t, m.excitation, m.excitation_dt)[[0, 2]],
+                                  [m.excitation[0], np.zeros(4)])
+    uni = r.to_flight().uniform
+    assert {"exc_lat", "exc_lon", "exc_ped", "exc_col"} <= set(uni.columns)
+
+
 def test_paper_profile_takes_off_turns_and_lands():
     r = simulate(PAPER, manoeuvres.paper_profile(duration_s=45.0), wind=wind.fan_gust(duration_s=45.0, seed=1),
                  seed=2)
