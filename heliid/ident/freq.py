@@ -29,7 +29,7 @@ from heliid.ident.stats import FitStats, fit_statistics, reduce_structure
 from heliid.ident.structures import Structure, get_structure
 
 __all__ = ["FreqIdentResult", "identify_freq", "find_sweeps", "sweep_records", "sweep_floor_ranges", "build_model",
-           "physical_parameters", "DEFAULT_FIT_OUTPUTS", "DEFAULT_EXCLUDED_PAIRS"]
+           "physical_parameters", "choose_estimator", "DEFAULT_FIT_OUTPUTS", "DEFAULT_EXCLUDED_PAIRS", "INSTRUMENTS"]
 
 #: outputs whose FRFs are fitted by default. Attitudes and velocities are integrals of the rates and
 #: accelerations; their low-frequency FRF points suffer window leakage (docs/identification-freq.md). For
@@ -43,6 +43,9 @@ DEFAULT_FIT_OUTPUTS = {"paper9": ["p", "q", "r"], "hover": ["p", "q", "r", "ax",
 #: toward the inverse controller while its coherence stays high (docs/identification-freq.md)
 SWEEP_FLOOR_FACTOR = 2.0
 INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
+#: the excitation channel (logs_schema/channels.json, table ``excitation``) of each actuator input: the
+#: instrument of the joint input-output FRF estimate (heliid.ident.frf, ``instruments=``)
+INSTRUMENTS = {"delta_lat": "exc_lat", "delta_lon": "exc_lon", "delta_ped": "exc_ped", "delta_col": "exc_col"}
 #: pairs not fitted by default although coherent: paper9 has no heave state, and collective reaches the
 #: rates mostly through w (torque and tail-rotor changes with inflow); fitting r/delta_col with paper9 drives
 #: the yaw derivatives to nonsense (docs/identification-freq.md). ``hover`` has w and fits them.
@@ -206,6 +209,29 @@ def sweep_floor_ranges(desc: Sequence[dict], inputs: Sequence[str], outputs: Seq
     return out
 
 
+def choose_estimator(records, inputs: Sequence[str], estimator: str = "auto") -> tuple[str, list[str] | None, str]:
+    """(estimator, instruments, why): "instrument" with the inputs' excitation channels (:data:`INSTRUMENTS`)
+    when ``estimator`` is "instrument", or "auto" and every record carries them and each moves somewhere in
+    the records (the joint input-output estimate needs every input driven by its own excitation); else "H1".
+    """
+    if estimator not in ("auto", "H1", "instrument"):
+        raise IdentificationError(f"estimator must be 'auto', 'H1' or 'instrument', got {estimator!r}")
+    if estimator == "H1":
+        return "H1", None, "H1 requested"
+    refs = [INSTRUMENTS.get(i) for i in inputs]
+    missing = [i for i, r in zip(inputs, refs) if r is None or not all(r in df.columns for df in records)]
+    if not missing:
+        moving = {r: any(np.nanmax(np.abs(df[r].to_numpy(dtype=float)), initial=0.0) > 0 for df in records)
+                  for r in refs}
+        missing = [i for i, r in zip(inputs, refs) if not moving[r]]
+    if not missing:
+        return "instrument", refs, "every input's excitation is logged (joint input-output estimate)"
+    why = f"no logged excitation for {', '.join(missing)}"
+    if estimator == "instrument":
+        raise IdentificationError(f"estimator 'instrument': {why} (channels {', '.join(INSTRUMENTS.values())})")
+    return "H1", None, f"H1: {why}"
+
+
 # ----------------------------------------------------------------------------------------------- physical map
 def _prior_params(params):
     if params is not None:
@@ -311,6 +337,7 @@ def build_model(fit: StateSpaceFit, stats: FitStats, trim: dict | None = None, p
         "structure_definition": {
             "name": s.name, "states": s.states, "inputs": s.inputs, "outputs": s.outputs,
             "hidden_states": list(s.hidden), "series_actuators": {k: list(v) for k, v in s.actuators.items()},
+            "valid_from_rad_s": dict(s.valid_from),
             "base": {k: v for k, v in s.base.items()},
             "params": [{"name": q.name, "value": q.value, "entries": [list(e) for e in q.entries], "free": q.free,
                         "lower": q.lower if np.isfinite(q.lower) else None,
@@ -388,8 +415,8 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
                   w_min_rad_s: float | None = None, w_max_rad_s: float = 40.0, n_freq: int = 120,
                   reduce: bool = True, params=None, linear=None, truth: dict | None = None,
                   frf: FRF | None = None, ranges: dict[str, tuple[float, float]] | None = None,
-                  sweep_floor_factor: float | None = SWEEP_FLOOR_FACTOR, compensate_latency: bool = True
-                  ) -> FreqIdentResult:
+                  sweep_floor_factor: float | None = SWEEP_FLOOR_FACTOR, compensate_latency: bool = True,
+                  estimator: str = "auto", structure_floor: bool = True) -> FreqIdentResult:
     """Identify ``structure`` from the sweeps of ``flights`` (Flight objects or flight folders).
 
     pairs : "output/input" strings to fit (default: every pair of the fit outputs with coherence >= 0.6
@@ -399,6 +426,11 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
     ranges : {"output/input": (w_min, w_max)} fit ranges in rad/s (override the sweep floors).
     sweep_floor_factor : each pair is fitted from this multiple of its input's lowest marked sweep
         frequency (None or 0: coherence alone decides). compensate_latency : see :func:`sweep_records`.
+    estimator : FRF estimator, "auto" (default: the instrument estimate where the flights log every input's
+        excitation, ``exc_*``; H1 otherwise), "H1" or "instrument" (:func:`choose_estimator`).
+    structure_floor : also start each pair at the structure's validity floor (``Structure.valid_from``:
+        ``paper9`` built from a full physical linearization declares where its missing u, v stop mattering);
+        the higher of the two floors applies; explicit ``ranges`` override both.
     """
     prog = progress or (lambda f: None)
     kw = {}
@@ -418,13 +450,18 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
         else:
             outputs = DEFAULT_FIT_OUTPUTS.get(s.name, [o for o in s.outputs if o in ("p", "q", "r")])
     records, desc = ([], [])
+    est_why = "FRF given"
     if frf is None:
         records, desc = sweep_records(flights, segments, s.inputs, compensate_latency=compensate_latency)
         prog(0.02)
+        _, refs, est_why = choose_estimator(records, s.inputs, estimator)
         frf = compute_frfs(records, s.inputs, outputs, w_min_rad_s=w_min_rad_s, w_max_rad_s=w_max_rad_s,
-                           n_freq=n_freq, progress=lambda f: prog(0.02 + 0.18 * f))
+                           n_freq=n_freq, progress=lambda f: prog(0.02 + 0.18 * f), instruments=refs)
     prog(0.2)
     floors = sweep_floor_ranges(desc, s.inputs, frf.outputs, sweep_floor_factor) if sweep_floor_factor else {}
+    if structure_floor:  # the structure's own validity (paper9: no u, v), with the sweep floor: the higher
+        for name, w_valid in s.valid_from.items():
+            floors[name] = (max(floors.get(name, (0.0, math.inf))[0], w_valid), math.inf)
     fit_pairs = select_pairs(frf, pairs, ranges={**floors, **(ranges or {})})
     if pairs is None:
         excluded = set(DEFAULT_EXCLUDED_PAIRS.get(s.name, []))
@@ -444,7 +481,12 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
                                            "pairs": [p.name for p in fit_pairs], "w_min_rad_s": w_min_rad_s,
                                            "w_max_rad_s": w_max_rad_s, "n_freq": n_freq, "reduce": reduce,
                                            "fixed_unseen": unseen, "sweep_floor_factor": sweep_floor_factor,
+                                           "structure_valid_from_rad_s": dict(s.valid_from) if structure_floor
+                                           else {},
                                            "start_values": start,
+                                           "frf_estimator": frf.meta.get("estimator", "H1"),
+                                           "frf_estimator_reason": est_why,
+                                           "frf_instruments": frf.meta.get("instruments", []),
                                            "fit_ranges_rad_s": {p.name: [p.w_min, p.w_max] for p in fit_pairs},
                                            "windows_s": frf.meta.get("windows_s")}}
     for d in desc:

@@ -14,6 +14,15 @@ of the highest frequency; at least 5 averages; lowest usable frequency of a wind
 Random error of a point: eps_r = sqrt(1 - coh) / (sqrt(coh) sqrt(2 n_d)), with n_d the *effective*
 number of independent averages (overlapped Hann windows are correlated: n_d is computed from the window's
 overlap correlation, Welch 1967) minus the number of other conditioning inputs.
+
+Two estimators (``instruments``): H1 (H = Gxx^-1 Gxy, the default) and the instrument (joint input-output,
+indirect) estimate from a measured excitation r added to the inputs, H = Grx^-1 Gry (so that
+H = Gry Grx^-1 in the usual orientation, G_ry = G_ru H for y = H u + v with v uncorrelated with r). Inside a
+feedback loop the noise v reaches the inputs, which biases H1 (towards minus the inverse controller where
+the excitation is weak); the instrument estimate is unbiased when r is independent of v. Its coherence and
+random error use the same formulas with the *instrument-conditioned* input spectrum
+G_ii.r = 1 / [Grx^-1 Grr Grx^-H]_ii in place of H1's G_ii.rest = 1 / [Gxx^-1]_ii and the residual output
+spectrum G_vv = E|y - H u|^2 (:func:`_condition_instrument`); with r = u both reduce exactly to H1's.
 """
 
 from __future__ import annotations
@@ -32,13 +41,14 @@ from scipy import signal
 from heliid._io import atomic_write_bytes, atomic_write_json
 from heliid.errors import ArtifactError, DataQualityWarning, IdentificationError
 
-__all__ = ["FRF", "compute_frfs", "window_lengths", "frequency_grid", "load_frf", "COHERENCE_MIN"]
+__all__ = ["FRF", "compute_frfs", "window_lengths", "frequency_grid", "load_frf", "COHERENCE_MIN", "ESTIMATORS"]
 
 OVERLAP = 0.8
 MIN_AVERAGES = 5
 PERIODS_SHORTEST = 20
 LOW_BINS = 3.0  # a window's estimate is preferred from this many frequency bins up (composite)
 COHERENCE_MIN = 0.6  # fit / usable threshold on coherence (gamma^2)
+ESTIMATORS = ("H1", "instrument")
 
 
 # ----------------------------------------------------------------------------------------------- rules
@@ -292,7 +302,8 @@ def _prepare(pieces: list[np.ndarray], dt: float, w_max: float) -> tuple[list[np
 
 
 def _window_spectra(pieces, dtd, T_w, w, n_in, dtype=np.float32):
-    """Averaged spectra for one window length on the grid w (rad/s).
+    """Averaged spectra for one window length on the grid w (rad/s); the first ``n_in`` channels are the
+    rows of the cross spectra (the inputs, and the instruments after them when there are any).
 
     All frames of every channel go through one matrix product with interleaved [h cos, -h sin] (the
     windowed DFT on the grid, complex in place); each frame's mean is removed afterwards through the
@@ -361,6 +372,42 @@ def _condition(gxz, gzz, n_in, n_eff):
             np.real(np.diagonal(gxx, axis1=1, axis2=2)), gyy)
 
 
+def _condition_instrument(gxz, gzz, n_in, n_ref, n_eff):
+    """Instrument-variable (joint input-output) conditioning: rows of ``gxz`` are [inputs u, instruments r],
+    columns [u, r, y]. H = Grx^-1 Gry [f, in, out] (Grx[f, r, i] = E[conj(R_r) U_i]).
+
+    Residual output spectrum G_vv = G_yy - 2 Re(sum_i H_i conj(G_uy,i)) + H^H Guu H. Random error: for
+    y = H u + v with v independent of r, the estimate's error is Grx^-1 G_rv, of covariance
+    (G_vv / n_d) P, P = Grx^-1 Grr Grx^-H; so var(H_io) / |H_io|^2 = G_vv / (n_d |H_io|^2 G_ii.r) with
+    G_ii.r = 1 / P_ii, and the coherence gamma^2 = a / (a + G_vv), a = |H_io|^2 G_ii.r, makes
+    eps = sqrt(1 - gamma^2) / (|gamma| sqrt(2 n_d)) hold as for H1 (P = Guu^-1 when r = u: H1 exactly).
+    Multiple coherence 1 - G_vv / G_yy.
+    """
+    guu = gxz[:, :n_in, :n_in]
+    guy = gxz[:, :n_in, n_in + n_ref:]
+    grx = gxz[:, n_in:n_in + n_ref, :n_in]
+    grr = gxz[:, n_in:n_in + n_ref, n_in:n_in + n_ref]
+    gry = gxz[:, n_in:n_in + n_ref, n_in + n_ref:]
+    gyy = gzz[:, n_in + n_ref:].real
+    H = np.linalg.solve(grx, gry)  # (f, in, out)
+    ginv = np.linalg.inv(grx)
+    P = ginv @ grr @ np.conj(np.transpose(ginv, (0, 2, 1)))
+    gii_r = 1.0 / np.maximum(np.real(np.diagonal(P, axis1=1, axis2=2)), 1e-300)  # (f, in)
+    cross = np.real(np.einsum("fio,fio->fo", H, np.conj(guy)))
+    quad = np.real(np.einsum("fio,fij,fjo->fo", np.conj(H), guu, H))
+    g_res = np.maximum(gyy - 2.0 * cross + quad, 0.0)  # G_vv: output spectrum not explained by H u
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mult = np.clip(np.where(gyy > 0, 1.0 - g_res / gyy, 0.0), 0.0, 1.0)
+    a = np.abs(H) ** 2 * gii_r[:, :, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        part = np.where(a + g_res[:, None, :] > 0, a / (a + g_res[:, None, :]), 0.0)
+    part = np.clip(part, 1e-12, 1.0)
+    nd = max(n_eff - (n_in - 1), 1.0)
+    eps = np.sqrt(1.0 - part) / (np.sqrt(part) * np.sqrt(2.0 * nd))
+    return (np.transpose(H, (0, 2, 1)), np.transpose(part, (0, 2, 1)), np.transpose(eps, (0, 2, 1)), mult,
+            np.real(np.diagonal(guu, axis1=1, axis2=2)), gyy)
+
+
 def compute_frfs(
     records,
     inputs: Sequence[str],
@@ -373,6 +420,7 @@ def compute_frfs(
     keep_windows: bool = False,
     progress=None,
     precision: str = "single",
+    instruments: Sequence[str] | None = None,
 ) -> FRF:
     """Composite, conditioned FRFs of every output to every input.
 
@@ -387,6 +435,10 @@ def compute_frfs(
     keep_windows : also return each window length's FRF in ``meta["windows"]`` (as FRF objects).
     precision : "single" (default, fast: the windowed DFT product in float32, FRFs within ~1e-5 relative of
         "double") or "double".
+    instruments : None (H1), or one excitation channel per input, in the inputs' order (e.g. ``exc_lat`` for
+        ``delta_lat``): the instrument estimate H = Grx^-1 Gry, unbiased by feedback of noise into the inputs
+        (closed loop); coherence and random error as defined in :func:`_condition_instrument`. Every
+        instrument must move somewhere in the records, and together they must drive every input.
     """
     if precision not in ("single", "double"):
         raise IdentificationError(f"precision must be 'single' or 'double', got {precision!r}")
@@ -394,7 +446,12 @@ def compute_frfs(
     inputs, outputs = list(inputs), list(outputs)
     if not inputs or not outputs:
         raise IdentificationError("need at least one input and one output channel")
-    pieces, dt = _split_records(records, inputs + outputs)
+    refs = [] if instruments is None else list(instruments)
+    if instruments is not None and len(refs) != len(inputs):
+        raise IdentificationError(f"need one instrument per input: {len(inputs)} inputs "
+                                  f"({', '.join(inputs)}), {len(refs)} instruments ({', '.join(refs)})")
+    n_ref = len(refs)
+    pieces, dt = _split_records(records, inputs + refs + outputs)
     if w_max_rad_s >= np.pi / dt:
         raise IdentificationError(
             f"w_max {w_max_rad_s:.3g} rad/s is above the Nyquist frequency {np.pi / dt:.3g} rad/s")
@@ -402,9 +459,10 @@ def compute_frfs(
     allx = np.concatenate(pieces, axis=0)
     std = allx.std(axis=0)
     scale_ref = np.maximum(np.abs(allx).max(axis=0), 1e-300)
-    for k, name in enumerate(inputs):
+    for k, name in enumerate(inputs + refs):
         if std[k] <= 1e-9 * scale_ref[k] or std[k] == 0:
-            raise IdentificationError(f"input {name} was never excited (constant in every record)")
+            what = "input" if k < len(inputs) else "instrument"
+            raise IdentificationError(f"{what} {name} was never excited (constant in every record)")
     lengths = [len(p) * dt for p in pieces]
     t_total = float(sum(lengths))
     t_long = min(max(lengths) / 2.0, t_total / MIN_AVERAGES)
@@ -434,18 +492,26 @@ def compute_frfs(
     n_in = len(inputs)
     per_window = []
     for k, T_w in enumerate(windows_s):
-        res = _window_spectra(pieces, dtd, float(T_w), w, n_in, dtype)
+        res = _window_spectra(pieces, dtd, float(T_w), w, n_in + n_ref, dtype)
         if res is None:
             continue
         gxz, gzz, K, n_eff = res
         # excitation check per window: inputs whose auto spectrum vanishes everywhere
-        gxx_d = np.real(np.diagonal(gxz[:, :, :n_in], axis1=1, axis2=2))
+        gxx_d = np.real(np.diagonal(gxz[:, :, :n_in + n_ref], axis1=1, axis2=2))
         cond_bad = gxx_d.max(axis=0) <= 0
         if np.any(cond_bad):
-            raise IdentificationError(f"input {inputs[int(np.argmax(cond_bad))]} has no power on the frequency grid")
+            raise IdentificationError(f"{(inputs + refs)[int(np.argmax(cond_bad))]} has no power on the "
+                                      "frequency grid")
         try:
-            H, coh, eps, mult, gxx, gyy = _condition(gxz, gzz, n_in, n_eff)
+            if n_ref:
+                H, coh, eps, mult, gxx, gyy = _condition_instrument(gxz, gzz, n_in, n_ref, n_eff)
+            else:
+                H, coh, eps, mult, gxx, gyy = _condition(gxz, gzz, n_in, n_eff)
         except np.linalg.LinAlgError:
+            if n_ref:
+                raise IdentificationError(
+                    "instrument cross-spectral matrix singular: the instruments do not drive every input "
+                    f"independently ({', '.join(refs)} -> {', '.join(inputs)}); excite each axis") from None
             raise IdentificationError(
                 "inputs are perfectly correlated (input spectral matrix singular): excite each axis separately"
             ) from None
@@ -482,6 +548,8 @@ def compute_frfs(
         "sample_time_s": dt,
         "decimated_sample_time_s": dtd,
         "conditioned": n_in > 1,
+        "estimator": "instrument" if n_ref else "H1",
+        "instruments": refs,
     }
     out = FRF(w, H, coh, eps, inputs, outputs, multiple_coherence=mult, gxx=gxx, gyy=gyy, meta=meta)
     if keep_windows:

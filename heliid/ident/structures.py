@@ -39,7 +39,8 @@ import numpy as np
 
 from heliid.errors import IdentificationError
 
-__all__ = ["Param", "Structure", "get_structure", "paper9", "hover", "STRUCTURES"]
+__all__ = ["Param", "Structure", "get_structure", "paper9", "hover", "validity_floors", "STRUCTURES", "VALIDITY_TOL_DB",
+           "VALIDITY_TOL_DEG"]
 
 MATS = ("M", "F", "G", "H0", "H1")
 
@@ -81,6 +82,10 @@ class Structure:
     #: hidden known-dynamics states (e.g. the tail servo inside the yaw-gyro loop) that the exported model
     #: (MODEL.json, :meth:`export_state_space`) residualizes, as heliid.model's ``reduce`` does with servos
     hidden: tuple[str, ...] = ()
+    #: lowest frequency (rad/s) at which the structure is valid, per "output/input" pair (pairs absent: no
+    #: limit); set by :func:`paper9` from the full physical linearization (:func:`validity_floors`): below it
+    #: the dynamics the structure omits (translational u, v) change the pair's response
+    valid_from: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         n, m, p = len(self.states), len(self.inputs), len(self.outputs)
@@ -539,6 +544,45 @@ TIES = {"inv_tau": (("F", "a_s", "a_s", -1.0), ("F", "b_s", "b_s", -1.0))}
 INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
 
 
+#: tolerance of a structure's validity floor: a fifth of the issue's FRF-match target (1 dB, 5 deg)
+VALIDITY_TOL_DB = 0.2
+VALIDITY_TOL_DEG = 1.0
+
+
+def validity_floors(s: Structure, linear, tol_db: float = VALIDITY_TOL_DB, tol_deg: float = VALIDITY_TOL_DEG,
+                    w: np.ndarray | None = None) -> dict[str, float]:
+    """{"output/input": w_valid (rad/s)}: per pair of the structure's outputs that are states of the full
+    linear model ``linear`` (e.g. ``heliid.model.linearize``: translation, servos, inflow), the lowest
+    frequency of the grid ``w`` (default 0.05-100 rad/s, 240 points) from which upward the structure, at
+    the values it holds (delays zero: the full model has none), stays within ``tol_db`` and ``tol_deg`` of
+    the full model (both with their servos). Pairs valid over the whole grid are left out; a pair never
+    within tolerance gets the top of the grid. Built from the physical prior, never from the data: the
+    structure's own statement of where its omitted dynamics stop mattering.
+    """
+    w = np.geomspace(0.05, 100.0, 240) if w is None else np.asarray(w, dtype=float)
+    outs = [o for o in s.outputs if o in linear.states]
+    ins = [u for u in s.inputs if u in linear.inputs]
+    if not outs or not ins:
+        return {}
+    rows = [s.outputs.index(o) for o in outs]
+    T_s = s.with_values({q.name: 0.0 for q in s.params if q.delay_of}).frequency_response(w, outputs=rows)
+    A, B = np.asarray(linear.A, dtype=float), np.asarray(linear.B, dtype=float)
+    X = np.linalg.solve(1j * w[:, None, None] * np.eye(A.shape[0])[None] - A[None],
+                        np.broadcast_to(B, (len(w),) + B.shape).astype(complex))
+    T_f = X[:, [linear.states.index(o) for o in outs]][:, :, [linear.inputs.index(u) for u in ins]]
+    out = {}
+    for j, o in enumerate(outs):
+        for k, u in enumerate(ins):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                L = np.log(T_s[:, j, s.inputs.index(u)] / T_f[:, j, k])
+            bad = ~(np.isfinite(L) & (np.abs(L.real) * 20 / np.log(10) <= tol_db)
+                    & (np.abs(np.degrees(L.imag)) <= tol_deg))
+            if bad.any():
+                last = int(np.flatnonzero(bad)[-1])
+                out[f"{o}/{u}"] = float(w[min(last + 1, len(w) - 1)])
+    return out
+
+
 def paper9(params=None, linear=None, free: Iterable[str] | None = None, outputs: Sequence[str] | None = None,
            trim_attitude: tuple[float, float] = (0.0, 0.0), actuators=True, yaw_servo: bool = True) -> Structure:
     """The paper's 9-state attitude model (eq. 19), flapping a_s, b_s hidden, yaw-gyro integrator state.
@@ -595,7 +639,12 @@ def paper9(params=None, linear=None, free: Iterable[str] | None = None, outputs:
                + (", tail servo inside the gyro loop as hidden known dynamics)" if yaw_servo else ")"),
                ties=ties, skip=skip)
     act = {k: v for k, v in _actuators(params, inputs_in_series, actuators).items() if k in inputs_in_series}
-    return replace(s, actuators=act, hidden=tuple(hidden))
+    s = replace(s, actuators=act, hidden=tuple(hidden))
+    if linear is not None and {"u", "v"} <= set(getattr(linear, "states", ())):
+        # no u, v: the structure declares where the omitted translational dynamics stop mattering, from the
+        # full physical linearization it was built from (docs/identification-freq.md, "Structure validity")
+        s = replace(s, valid_from=validity_floors(s, linear))
+    return s
 
 
 def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: Sequence[str] | None = None,

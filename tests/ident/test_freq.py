@@ -176,3 +176,33 @@ def test_sweep_records_compensate_sensor_latency_and_floor_the_fit_range():
     assert np.max(np.abs(raw["u"].to_numpy() - raw["delta_lat"].to_numpy())) > 0.1
     floors = sweep_floor_ranges([d], ["delta_lat", "delta_lon"], ["p", "u"])
     assert floors == {"p/delta_lat": (2 * 2 * np.pi * 0.1, np.inf), "u/delta_lat": (2 * 2 * np.pi * 0.1, np.inf)}
+
+
+def test_instrument_estimate_is_the_default_on_flights_that_log_the_excitation(identified):
+    """The simulator logs its excitation (exc_*): the FRFs are the joint input-output estimate, and paper9's
+    fit ranges start at the higher of the sweep floor and the structure's own validity floor."""
+    import pandas as pd
+
+    from heliid.errors import IdentificationError
+    from heliid.ident.freq import INSTRUMENTS, choose_estimator
+
+    _, flight, _, res = identified
+    st = res.model.extra["provenance"]["settings"]
+    assert st["frf_estimator"] == "instrument" and res.frf.meta["estimator"] == "instrument"
+    assert st["frf_instruments"] == [INSTRUMENTS[u] for u in res.frf.inputs]
+    floors = st["structure_valid_from_rad_s"]
+    assert 1.0 < floors["p/delta_lat"] < 5.0 and "r/delta_ped" not in floors  # the yaw loop needs no u, v
+    for name, (lo, _) in st["fit_ranges_rad_s"].items():
+        assert lo >= floors.get(name, 0.0) * 0.999, name
+    # without the excitation channels: H1 (auto), or a one-line error when the instrument is demanded
+    recs = [pd.DataFrame({"time": np.arange(10) * 0.01, "delta_lat": np.ones(10)})]
+    assert choose_estimator(recs, ["delta_lat"])[0] == "H1"
+    assert choose_estimator(recs, ["delta_lat"], "H1")[0] == "H1"
+    with pytest.raises(IdentificationError, match="no logged excitation for delta_lat"):
+        choose_estimator(recs, ["delta_lat"], "instrument")
+    recs[0]["exc_lat"] = 0.0  # logged, never moving
+    assert choose_estimator(recs, ["delta_lat"])[0] == "H1"
+    recs[0].loc[3, "exc_lat"] = 0.01
+    assert choose_estimator(recs, ["delta_lat"])[:2] == ("instrument", ["exc_lat"])
+    with pytest.raises(IdentificationError, match="estimator must be"):
+        choose_estimator(recs, ["delta_lat"], "H2")

@@ -162,3 +162,110 @@ def test_save_load_and_frd(tmp_path):
     assert complex(np.squeeze(resp)) == pytest.approx(frf.response[10, 0, 0])
     p = frf.pair("y", "u")
     assert p["magnitude_db"][10] == pytest.approx(20 * np.log10(abs(frf.response[10, 0, 0])))
+
+
+# ------------------------------------------------------------------------ instrument (joint input-output) estimate
+def _closed_loop_2x2(n=120_000, dt=0.01, noise=0.05, seed=4):
+    """An independent closed-loop simulation: a 2-input 2-output discrete plant (ZOH of two coupled first-order
+    lags), measured with sensor noise, under a proportional controller u = r - K y_meas (one-sample delay).
+    Returns the records and the exact discrete-time plant response u -> y_meas on a grid (the oracle)."""
+    A = np.array([[-2.0, 0.5], [0.3, -1.0]])
+    B = np.array([[5.0, 1.0], [-0.5, 3.0]])
+    Ad, Bd, *_ = signal.cont2discrete((A, B, np.eye(2), np.zeros((2, 2))), dt, method="zoh")
+    K = np.array([[1.5, 0.2], [0.0, 2.0]])
+    rng = np.random.default_rng(seed)
+    # excitation: band-limited noise per axis (independent), the sensor noise white
+    b, a = signal.butter(2, 2.0 * dt * 2)  # ~2 Hz corner (12.6 rad/s)
+    r = signal.lfilter(b, a, rng.standard_normal((n, 2)), axis=0) * 0.3
+    nz = noise * rng.standard_normal((n, 2))
+    x = np.zeros(2)
+    u = np.zeros((n, 2))
+    ym = np.zeros((n, 2))
+    for k in range(n):
+        ym[k] = x + nz[k]
+        u[k] = r[k] - K @ (ym[k - 1] if k else np.zeros(2))
+        x = Ad @ x + Bd @ u[k]
+    t = np.arange(n) * dt
+    df = pd.DataFrame({"time": t, "u1": u[:, 0], "u2": u[:, 1], "r1": r[:, 0], "r2": r[:, 1],
+                       "y1": ym[:, 0], "y2": ym[:, 1]})
+
+    def truth(w):  # y[k] = (zI - Ad)^-1 Bd u[k-1] ... x[k+1] = Ad x[k] + Bd u[k], y = x: z^-1 (I - z^-1 Ad)^-1 Bd
+        z = np.exp(1j * w * dt)
+        return np.stack([np.linalg.solve(zk * np.eye(2) - Ad, Bd) for zk in z])  # [f, out, in]
+
+    return df, truth
+
+
+def test_instrument_estimate_is_unbiased_in_closed_loop_where_h1_is_not():
+    df, truth = _closed_loop_2x2()
+    kw = dict(w_min_rad_s=0.5, w_max_rad_s=20.0, n_freq=40, precision="double")
+    h1 = compute_frfs(df, ["u1", "u2"], ["y1", "y2"], **kw)
+    iv = compute_frfs(df, ["u1", "u2"], ["y1", "y2"], instruments=["r1", "r2"], **kw)
+    assert iv.meta["estimator"] == "instrument" and h1.meta["estimator"] == "H1"
+    T = truth(iv.freq_rad_s)
+    e_h1 = np.log(h1.response / T)
+    e_iv = np.log(iv.response / T)
+    for j in range(2):
+        # H1 is biased by the feedback of the sensor noise (towards -K^-1) on the direct pairs: by more than
+        # 1 dB somewhere and by several of its own random errors, although its coherence stays high
+        assert np.max(np.abs(e_h1[:, j, j].real)) * 8.686 > 1.0
+        assert np.median(np.abs(e_h1[:, j, j]) / h1.random_error[:, j, j]) > 3.0
+        assert np.median(h1.coherence[:, j, j]) > 0.8
+        # the instrument estimate: within its random error (a consistent eps: the median error ~1 eps, all in 3)
+        z = np.abs(e_iv[:, j, j]) / iv.random_error[:, j, j]
+        assert np.median(z) < 1.5, np.median(z)
+        assert np.mean(z < 3.0) >= 0.9
+        good = iv.coherence[:, j, j] >= 0.6
+        assert good.sum() > 30
+        assert np.max(np.abs(e_iv[good, j, j].real)) * 8.686 < 1.0
+    assert np.all(iv.coherence > 0) and np.all(iv.coherence <= 1)
+    assert np.all((iv.multiple_coherence >= 0) & (iv.multiple_coherence <= 1))
+
+
+def test_instrument_estimate_equals_h1_in_open_loop():
+    """With the excitation as the input itself (open loop, no feedback) both estimators are the same numbers;
+    with the input a filtered excitation plus an independent disturbance they agree within random error."""
+    rng = np.random.default_rng(9)
+    dt, n = 0.02, 30_000
+    u = signal.lfilter([1.0], [1, -0.9], rng.standard_normal(n))
+    y = _lowpass_system(u, dt) + 0.2 * rng.standard_normal(n)
+    t = np.arange(n) * dt
+    df = _df(t, u=u, r=u.copy(), y=y)
+    kw = dict(w_min_rad_s=0.5, w_max_rad_s=20.0, n_freq=50, precision="double")
+    h1 = compute_frfs(df, ["u"], ["y"], **kw)
+    iv = compute_frfs(df, ["u"], ["y"], instruments=["r"], **kw)
+    np.testing.assert_allclose(iv.response, h1.response, rtol=1e-9)
+    np.testing.assert_allclose(iv.coherence, h1.coherence, rtol=1e-9)
+    np.testing.assert_allclose(iv.random_error, h1.random_error, rtol=1e-9)
+    np.testing.assert_allclose(iv.multiple_coherence, h1.multiple_coherence, rtol=1e-9, atol=1e-12)
+    # MISO: two inputs, each its own instrument
+    u2 = signal.lfilter([1.0], [1, -0.5], rng.standard_normal(n))
+    df2 = _df(t, u=u, u2=u2, r=u.copy(), r2=u2.copy(), y=y + 0.5 * _lowpass_system(u2, dt, wn=3.0))
+    h1 = compute_frfs(df2, ["u", "u2"], ["y"], **kw)
+    iv = compute_frfs(df2, ["u", "u2"], ["y"], instruments=["r", "r2"], **kw)
+    np.testing.assert_allclose(iv.response, h1.response, rtol=1e-8)
+    np.testing.assert_allclose(iv.coherence, h1.coherence, rtol=1e-8)
+    # open loop, input = excitation through an actuator lag plus an independent input disturbance
+    b, a = signal.butter(1, 8.0 * dt)
+    ua = signal.lfilter(b, a, u) + 0.1 * rng.standard_normal(n)
+    df3 = _df(t, u=ua, r=u, y=_lowpass_system(ua, dt) + 0.2 * rng.standard_normal(n))
+    h1 = compute_frfs(df3, ["u"], ["y"], **kw)
+    iv = compute_frfs(df3, ["u"], ["y"], instruments=["r"], **kw)
+    d = np.abs(np.log(iv.response / h1.response))[:, 0, 0]
+    assert np.all(d < 4 * np.hypot(iv.random_error, h1.random_error)[:, 0, 0])
+
+
+def test_instrument_errors():
+    rng = np.random.default_rng(2)
+    n, dt = 6000, 0.02
+    u = rng.standard_normal(n)
+    t = np.arange(n) * dt
+    df = _df(t, u=u, u2=rng.standard_normal(n), r=u.copy(), flat=np.zeros(n), y=_lowpass_system(u, dt))
+    with pytest.raises(IdentificationError, match="one instrument per input"):
+        compute_frfs(df, ["u", "u2"], ["y"], instruments=["r"], w_max_rad_s=10.0)
+    with pytest.raises(IdentificationError, match="instrument flat was never excited"):
+        compute_frfs(df, ["u"], ["y"], instruments=["flat"], w_max_rad_s=10.0)
+    with pytest.raises(IdentificationError, match="lacks channel"):
+        compute_frfs(df, ["u"], ["y"], instruments=["nope"], w_max_rad_s=10.0)
+    with pytest.raises(IdentificationError, match="instrument cross-spectral matrix singular"):
+        compute_frfs(df, ["u", "u2"], ["y"], instruments=["r", "r"], w_max_rad_s=10.0, precision="double")

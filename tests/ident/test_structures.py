@@ -72,6 +72,42 @@ def test_paper9_reproduces_linear_model_and_parameter_map():
     assert get_structure("hover").states[:3] == ["u", "v", "w"]
 
 
+def test_paper9_validity_floor_against_python_control():
+    """paper9 built from the full linearization declares, per pair, where its missing u, v stop mattering: at
+    and above the floor the structure is within 0.2 dB / 1 deg of the full model, just below it is not
+    (full-model response from python-control, the structure's from its own state space with the servos)."""
+    import control
+
+    from heliid.ident.structures import VALIDITY_TOL_DB, VALIDITY_TOL_DEG, validity_floors
+    from heliid.model import HelicopterParams, linearize, trim
+
+    p = HelicopterParams.paper()
+    lin = linearize(p, trim(p, height=5.0))
+    s = paper9(linear=lin, params=p)
+    assert s.valid_from == validity_floors(s, lin)
+    assert paper9(linear=lin.reduce("paper9"), params=p).valid_from == {}  # no u, v to compare with
+    assert get_structure("hover", linear=lin, params=p).valid_from == {}
+    full = control.ss(lin.A, lin.B, np.eye(len(lin.states)), np.zeros((len(lin.states), 4)))
+    A, B, C, D = s.state_space()
+    for pair in ("p/delta_lat", "q/delta_lon"):
+        o, u = pair.split("/")
+        wv = s.valid_from[pair]
+        assert 1.0 < wv < 5.0, (pair, wv)  # a few times the hover speed modes (~0.35 rad/s here)
+        w = np.geomspace(wv, 60.0, 50)
+        w_below = np.array([wv / 1.04])
+        for ww, inside in ((w, True), (w_below, False)):
+            tf = control.frequency_response(full[lin.states.index(o), lin.inputs.index(u)], ww).complex.ravel()
+            X = np.linalg.solve(1j * ww[:, None, None] * np.eye(len(A))[None] - A[None],
+                                np.broadcast_to(B, (len(ww),) + B.shape).astype(complex))
+            ts = (C[None] @ X + D[None])[:, s.outputs.index(o), s.inputs.index(u)]
+            ts = ts * s.actuator_response(ww)[:, s.inputs.index(u)]
+            L = np.log(ts / tf)
+            ok = ((np.abs(L.real) * 20 / np.log(10) <= VALIDITY_TOL_DB)
+                  & (np.abs(np.degrees(L.imag)) <= VALIDITY_TOL_DEG))
+            assert ok.all() if inside else not ok.any(), (pair, ww, L)
+    assert "r/delta_ped" not in s.valid_from  # the yaw loop does not need u, v
+
+
 def test_hover_export_parameter_map_covers_accelerometer_rows():
     """With accelerometer outputs (H1 != 0) the exported C = H0 + H1 A and D = H1 B move with the u, v, w
     row parameters; the exported parameter_map says exactly how (unit changes, linear structure)."""
