@@ -4,13 +4,16 @@
 
 1. DataFlash: heliid's numpy reader against pymavlink's ``recv_match()`` loop over the same file (open +
    iterate every message, nothing stored), on the real logs and on a larger synthetic log made by repeating
-   the real log's records with shifted TimeUS. ``heliid s``: read_dataflash, which unpacks every record
-   into typed structured numpy arrays (one per type, what recv_match's struct.unpack does per message),
-   reads every time column, checks it, and decodes params, messages, modes, units; scaled and string
-   columns are decoded when a stream's DataFrame is built, as pymavlink does on attribute access.
-   ``cold s``: the same with the FMT layout caches emptied before every call (a log of a firmware not seen
-   before). ``+frames s`` also builds every stream's DataFrame (all columns decoded). The values are checked
-   equal (every field of every stream; pymavlink's own parse) before timing. Target: >= 20x.
+   the real log's records with shifted TimeUS. ``heliid s``: read_dataflash, which frames every record and
+   copies it into its type's contiguous block, where every column is a typed numpy view of the records (the
+   counterpart of recv_match's struct.unpack of every message), reads every time column,
+   checks it, and decodes params, messages, modes, units. A column's view (and scaled or string decoding)
+   is made when the column is first used, as pymavlink decodes on attribute access: a cost per type and
+   column, none per record. ``cold s``: the same with the FMT layout cache emptied before every call (a log
+   of a firmware not seen before: every FMT definition decoded again). ``cold+cols s``: cold, then every
+   stream's columns made (typed numpy arrays, scaled and string columns decoded: more than recv_match does).
+   ``+frames s`` also builds every stream's DataFrame (all columns decoded). The values are checked equal
+   (every field of every stream; pymavlink's own parse) before timing. Target: >= 20x.
 2. ULog: a full import (read_ulog + profile mapping + the canonical tables written as Parquet by
    heliid.logs.flight.write_table into a new folder) against pyulog's bare ``ULog(path)`` parse, on the
    real logs and on a larger synthetic log made by repeating a real log's data section back to back with
@@ -80,11 +83,18 @@ def heliid_dataflash(path):
 
 
 def read_dataflash_cold(path):
+    """read_dataflash with the layout cache (the _Format of each FMT record's bytes) emptied first."""
     from heliid.logs.readers import dataflash as D
 
-    D._FORMAT_CACHE.clear()
     D._RAW_FORMAT_CACHE.clear()
     return D.read_dataflash(path)
+
+
+def read_dataflash_cold_columns(path):
+    raw = read_dataflash_cold(path)
+    for key in raw.streams:
+        raw.streams.columns(key)
+    return raw
 
 
 def check_dataflash_values(path):
@@ -252,8 +262,9 @@ def bench_dataflash(args, tmp: Path) -> None:
     bins = sorted((REAL / "dataflash").glob("*.bin"))
     big = synthetic_dataflash(REAL / "dataflash" / "arduplane_manual.bin", args.scale, tmp / "big.bin")
     print(f"{'file':34s} {'MB':>6s} {'msgs':>8s} {'values':>9s} {'pymavlink s':>11s} {'heliid s':>9s} "
-          f"{'ratio':>7s} {'cold s':>9s} {'ratio':>7s} {'+frames s':>9s} {'ratio':>7s}")
-    df_ratios, df_ratios_cold, df_ratios_frames = [], [], []
+          f"{'ratio':>7s} {'cold s':>9s} {'ratio':>7s} {'cold+cols s':>11s} {'ratio':>7s} {'+frames s':>9s} "
+          f"{'ratio':>7s}")
+    df_ratios, df_ratios_cold, df_ratios_cols, df_ratios_frames = [], [], [], []
     for path in bins + [big]:
         heliid_dataflash(path)  # warm
         nvals = check_dataflash_values(path)
@@ -264,15 +275,18 @@ def bench_dataflash(args, tmp: Path) -> None:
 
         t_lazy = best_of(lambda p=path: read_dataflash(p), args.repeat)
         t_cold = best_of(lambda p=path: read_dataflash_cold(p), args.repeat)
+        t_cols = best_of(lambda p=path: read_dataflash_cold_columns(p), args.repeat)
         df_ratios.append(t_ref / t_lazy)
         df_ratios_cold.append(t_ref / t_cold)
+        df_ratios_cols.append(t_ref / t_cols)
         df_ratios_frames.append(t_ref / t_ours)
         name = path.name if path != big else f"synthetic {args.scale}x arduplane_manual"
         print(f"{name:34s} {path.stat().st_size / 1e6:6.2f} {nmsg:8d} {nvals:9d} {t_ref:11.4f} {t_lazy:9.4f} "
-              f"{t_ref / t_lazy:6.1f}x {t_cold:9.4f} {t_ref / t_cold:6.1f}x {t_ours:9.4f} {t_ref / t_ours:6.1f}x")
+              f"{t_ref / t_lazy:6.1f}x {t_cold:9.4f} {t_ref / t_cold:6.1f}x {t_cols:11.4f} {t_ref / t_cols:6.1f}x "
+              f"{t_ours:9.4f} {t_ref / t_ours:6.1f}x")
     print("values: every field of every stream equal to pymavlink's (checked before timing)")
     for label, r in (("records read", df_ratios), ("records read, cold layout cache", df_ratios_cold),
-                     ("+ every DataFrame built", df_ratios_frames)):
+                     ("cold, + every stream's columns", df_ratios_cols), ("+ every DataFrame built", df_ratios_frames)):
         verdict = "MET" if min(r) >= 20 else "MISSED"
         print(f"DataFlash ratio ({label}): min {min(r):.1f}x, large file {r[-1]:.1f}x (target >= 20x on every "
               f"file: {verdict})")

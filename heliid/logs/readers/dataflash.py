@@ -9,10 +9,10 @@ checksums. The reader
    byte, skipped and counted. After bad bytes, a candidate header is accepted only if another valid
    header (or the end of the file) follows it, which rejects false ``A3 95`` matches inside payloads;
 2. groups the records by type in one compiled counting sort that copies them, type after type, into one
-   buffer; each type's records are then a structured numpy array (a view of its slice) whose dtype is built
-   from the FMT format string (``b B h H i I q Q f d g n N Z a c C e E L M``). Only the FMT records of
-   types that have records are decoded (and their layouts cached on the FMT bytes). A type redefined
-   mid-log is gathered per definition;
+   buffer; a column of a type's records is then a strided numpy view of its slice (the format character's
+   dtype at the column's offset, one record length apart: ``b B h H i I q Q f d g n N Z a c C e E L M``),
+   made when the column is first used. Only the FMT records of types that have records are decoded (and
+   cached on the FMT bytes). A type redefined mid-log is gathered per definition;
 3. reads every stream's ``time`` (s: ``TimeUS`` * 1e-6, ``TimeMS`` * 1e-3 in old logs) for all types in
    one compiled pass over those records, with each type's min, max and backward steps for the checks;
    splits multi-instance types by their instance column (FMTU unit ``#``) into ``IMU[0]``, ``IMU[1]``, as
@@ -29,9 +29,11 @@ bad bytes (count and offsets), impossible or backwards timestamps.
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import warnings as _warnings
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -61,6 +63,9 @@ FORMAT_CHARS: dict[str, tuple[str, float | None, str]] = {
     "L": ("<i4", 1.0e-7, "f"), "M": ("<i1", None, "i"),
 }
 _FIELD_DTYPE = {ch: ((dt, (32,)) if ch == "a" else dt) for ch, (dt, _, _) in FORMAT_CHARS.items()}
+_CHAR_DTYPE = {ch: np.dtype(dt) for ch, dt in _FIELD_DTYPE.items()}  # per format character (fixed, 21 entries)
+_CHAR_SIZE = {ch: dt.itemsize for ch, dt in _CHAR_DTYPE.items()}  # bytes; "a" is int16[32], 64 bytes
+_INT_TIME = {ch: (_CHAR_SIZE[ch], _CHAR_DTYPE[ch].kind == "i") for ch, (_, _, k) in FORMAT_CHARS.items() if k == "i"}
 _MULT_PREFIX = {0: "", 1: "", 1.0e-1: "d", 1.0e-2: "c", 1.0e-3: "m", 1.0e-6: "µ", 1.0e-9: "n"}
 
 # ArduCopter SID_AXIS (mode_systemid.cpp): number -> (canonical control axis, injection point)
@@ -218,10 +223,11 @@ def _pack(buf, pos, typ, ver):
     bfill = bstart[:256].copy()
     for k in range(nrec):
         t = typ[k]
-        ln = lens[k]
-        p = pos[k]
-        b = bfill[t]
-        packed[b:b + ln] = buf[p:p + ln]
+        ln = np.uint64(lens[k])  # unsigned indices: no negative-index wraparound test, a plain copy loop
+        p = np.uint64(pos[k])
+        b = np.uint64(bfill[t])
+        for j in range(ln):
+            packed[b + j] = buf[p + j]
         bfill[t] = b + ln
         order[rfill[t]] = k
         rfill[t] += 1
@@ -239,28 +245,31 @@ def _times(packed, spec, rstart, tscale, out, stats):
     """
     for i in range(spec.shape[0]):
         n = rstart[i + 1] - rstart[i]
-        ln = spec[i, 1]
-        base = spec[i, 0] + spec[i, 2]
-        nb = spec[i, 3]
+        ln = np.uint64(spec[i, 1])  # unsigned byte indices: no negative-index wraparound test in the loop
+        a = np.uint64(spec[i, 0] + spec[i, 2])
+        nb = np.uint64(spec[i, 3])
         signed = spec[i, 4] != 0
+        half = np.uint64(1) << np.uint64(8 * nb - 1)
+        o0 = rstart[i]
+        sc = tscale[i]
         lo = np.inf
         hi = -np.inf
         nback = 0
         first_back = -1
         prev = 0.0
         for r in range(n):
-            a = base + r * ln
             u = np.uint64(0)
             for j in range(nb):
                 u |= np.uint64(packed[a + j]) << np.uint64(8 * j)
-            if signed and nb < 8 and u >= (np.uint64(1) << np.uint64(8 * nb - 1)):
+            a += ln
+            if signed and nb < 8 and u >= half:
                 x = np.float64(np.int64(u) - (np.int64(1) << np.int64(8 * nb)))
             elif signed:
                 x = np.float64(np.int64(u))
             else:
                 x = np.float64(u)
-            x = x * tscale[i]
-            out[rstart[i] + r] = x
+            x = x * sc
+            out[o0 + r] = x
             lo = min(lo, x)
             hi = max(hi, x)
             if r > 0 and x < prev:
@@ -289,9 +298,7 @@ def _strings(arr: np.ndarray, raw: bool = False) -> np.ndarray:
     if raw:  # FILE.Data: keep the bytes (with their NULs), like pymavlink
         full = arr.view(np.dtype((np.void, arr.dtype.itemsize)))
         return np.array([bytes(v) for v in full], dtype=object)
-    out = np.empty(arr.shape[0], dtype=object)
-    out[:] = _decode_list(arr.tolist())
-    return out
+    return np.fromiter(_decode_list(arr.tolist()), object, arr.shape[0])
 
 
 def _decode_list(items: list[bytes]) -> list[str]:
@@ -316,94 +323,175 @@ def _decode_list(items: list[bytes]) -> list[str]:
     return [t if "\x00" not in t else t.split("\x00", 1)[0] for t in out]
 
 
-_FORMAT_CACHE: dict[tuple, "_Format"] = {}
 _FORMAT_CACHE_MAX = 4096
-
-
-def _format(type_id: int, length: int, name: str, fmt: str, columns: list[str]) -> "_Format":
-    """The _Format for one FMT definition, shared between logs (ArduPilot's definitions repeat from log to log;
-    a _Format is never modified after construction). Bounded: a hostile stream of distinct FMT records
-    cannot grow it without limit."""
-    key = (type_id, length, name, fmt, tuple(columns))
-    f = _FORMAT_CACHE.get(key)
-    if f is None:
-        f = _Format(type_id, length, name, fmt, columns)
-        if len(_FORMAT_CACHE) < _FORMAT_CACHE_MAX:
-            _FORMAT_CACHE[key] = f
-    return f
+_FORMAT_CHAR_SET = frozenset(FORMAT_CHARS)
 
 
 class _Format:
-    """One FMT definition: name, length, format chars, column names, numpy record dtype."""
+    """One FMT definition: name, length, format chars, column names, and where the time column lies.
+
+    Only what every read needs is computed here, from the format string: the column names, the record size
+    check and the time column's byte offset. Column offsets and kinds are made on first use (a read looks at
+    the columns of a few types: params, messages, modes, units, instance columns; the rest when a stream's
+    columns are asked for); they depend on the definition only, not on when they are made.
+    """
 
     def __init__(self, type_id: int, length: int, name: str, fmt: str, columns: list[str]):
         self.type_id, self.length, self.name, self.fmt = type_id, length, name, fmt
         self.error: str | None = None
-        ncol = len(columns)
+        nf = len(fmt)
         # column names: the FMT's, else _field<i>; a repeated name gets "_" appended until unique
-        names = [columns[i] if i < ncol and columns[i] else f"_field{i}" for i in range(len(fmt))]
-        if len(set(names)) != len(names):
+        if len(columns) >= nf and all(columns[:nf]):
+            names = columns[:nf]
+        else:
+            ncol = len(columns)
+            names = [columns[i] if i < ncol and columns[i] else f"_field{i}" for i in range(nf)]
+        if len(set(names)) != nf:
             seen: set[str] = set()
             for i, col in enumerate(names):
                 while col in seen:
                     col += "_"
                 seen.add(col)
                 names[i] = col
-        bad = next((i for i, ch in enumerate(fmt) if ch not in FORMAT_CHARS), None)
-        if bad is not None:
+        if not _FORMAT_CHAR_SET.issuperset(fmt):
+            bad = next(i for i, ch in enumerate(fmt) if ch not in FORMAT_CHARS)
             self.error = f"unsupported format character {fmt[bad]!r}"
             names = names[:bad]
         self.columns = names
-        # The time column as _time_of picks it from the decoded columns: TimeUS if integer, else TimeMS if
-        # numeric; (byte offset, size, signed, scale) when the compiled _times can read it from the bytes.
-        self.time_col: tuple[str, float] | None = None
+        # The time column as _time_of picks it from the decoded columns (TimeUS if integer, else TimeMS if
+        # numeric): (byte offset, size, signed, scale) when it is an integer the compiled _times reads from
+        # the bytes, else None (a float TimeMS, or no time column: _time_of on the decoded columns).
         self.time_spec: tuple[int, int, bool, float] | None = None
-        self.kinds = {col: FORMAT_CHARS[ch] for col, ch in zip(names, fmt)} if self.error is None else {}
-        for tcol, scale, ok in (("TimeUS", 1e-6, "i"), ("TimeMS", 1e-3, "if")):
-            k = self.kinds.get(tcol)
-            if k is not None and k[2] in ok:
-                self.time_col = (tcol, scale)
-                break
-        if self.error is None:
-            self.dtype = np.dtype({"names": ["_hdr", *names], "formats": ["V3", *(_FIELD_DTYPE[ch] for ch in fmt)]})
-            if self.dtype.itemsize != length:
-                self.error = f"format {fmt!r} is {self.dtype.itemsize - 3} bytes but FMT says {length - 3}"
-            elif self.time_col is not None and self.kinds[self.time_col[0]][2] == "i":
-                fdt, off = self.dtype.fields[self.time_col[0]][:2]
-                self.time_spec = (off, fdt.itemsize, fdt.kind == "i", self.time_col[1])
+        if self.error is not None:
+            return
+        nbytes = sum(map(_CHAR_SIZE.__getitem__, fmt))
+        if nbytes != length - 3:
+            self.error = f"format {fmt!r} is {nbytes} bytes but FMT says {length - 3}"
+            return
+        for tcol, scale in (("TimeUS", 1e-6), ("TimeMS", 1e-3)):
+            if tcol in names:
+                i = names.index(tcol)
+                spec = _INT_TIME.get(fmt[i])
+                if spec is not None:
+                    off = 3 + sum(map(_CHAR_SIZE.__getitem__, fmt[:i])) if i else 3
+                    self.time_spec = (off, spec[0], spec[1], scale)
+                    break
+
+    @functools.cached_property
+    def kinds(self) -> dict[str, tuple[str, float | None, str]]:
+        """column -> FORMAT_CHARS entry (empty for a format with an unsupported character)."""
+        return {col: FORMAT_CHARS[ch] for col, ch in zip(self.columns, self.fmt)} if self.error is None else {}
+
+    @functools.cached_property
+    def offsets(self) -> dict[str, int]:
+        """column -> byte offset in the record (after the 3 header bytes)."""
+        out, off = {}, 3
+        for col, ch in zip(self.columns, self.fmt):
+            out[col] = off
+            off += _CHAR_SIZE[ch]
+        return out
 
 
-_FMT_DTYPE = np.dtype([("_hdr", "V3"), ("Type", "u1"), ("Length", "u1"), ("Name", "S4"), ("Format", "S16"),
-                       ("Columns", "S64")])
+class _Records:
+    """The ``size`` records of one type under one layout: bytes ``buf[off:off + size * fmt.length]``.
+
+    ``field(col)`` is one column as a strided numpy view of those bytes (its format character's dtype at the
+    column's offset, one record length apart): no record dtype is built, and nothing is copied.
+    """
+
+    __slots__ = ("fmt", "buf", "off", "size")
+
+    def __init__(self, fmt: "_Format", buf: np.ndarray, off: int, size: int):
+        self.fmt, self.buf, self.off, self.size = fmt, buf, off, size
+
+    def field(self, col: str) -> np.ndarray:
+        fmt = self.fmt
+        ch = fmt.fmt[fmt.columns.index(col)]
+        off = self.off + fmt.offsets[col]
+        if ch == "a":  # int16[32]
+            return np.ndarray((self.size, 32), "<i2", self.buf, off, (fmt.length, 2))
+        return np.ndarray((self.size,), _CHAR_DTYPE[ch], self.buf, off, (fmt.length,))
+
+
+class _Columns(Mapping):
+    """A type's decoded columns, the same names and values as _columns gives, each decoded from the record
+    bytes on first access (a read looks at a few columns of a few tables: params, messages, modes, units)."""
+
+    __slots__ = ("_fmt", "_recs", "_keys", "_done")
+
+    def __init__(self, fmt: _Format, recs: _Records):
+        self._fmt, self._recs = fmt, recs
+        self._keys: dict[str, tuple[str, int | None]] | None = None
+        self._done: dict[str, np.ndarray] = {}
+
+    def _names(self) -> dict[str, tuple[str, int | None]]:
+        if self._keys is None:
+            keys: dict[str, tuple[str, int | None]] = {}
+            for col, ch in zip(self._fmt.columns, self._fmt.fmt):
+                if ch == "a":
+                    keys.update((f"{col}[{j}]", (col, j)) for j in range(32))
+                else:
+                    keys[col] = (col, None)
+            self._keys = keys
+        return self._keys
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        v = self._done.get(key)
+        if v is None:
+            col, j = self._names()[key]
+            v = self._done[key] = _column(self._fmt, self._recs, col) if j is None else self._recs.field(col)[:, j]
+        return v
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._names()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+
+_BUILTIN_FMT = _Format(FMT_TYPE, FMT_LEN, "FMT", "BBnNZ", ["Type", "Length", "Name", "Format", "Columns"])
 
 
 def _fmt_def(raw: bytes) -> tuple[int, int, str, str, list[str]]:
     """(Type, Length, Name, Format, Columns) of one FMT record's 86 payload bytes (strings cut at the first NUL,
     UTF-8 else Latin-1, as the other string columns)."""
-    cols = _decode_str(raw[22:86])
-    return raw[0], raw[1], _decode_str(raw[2:6]), _decode_str(raw[6:22]), cols.split(",") if cols else []
+    name, fmt, cols = raw[2:6], raw[6:22], raw[22:86]
+    try:
+        name, fmt, cols = (name.split(b"\0", 1)[0].decode(), fmt.split(b"\0", 1)[0].decode(),
+                           cols.split(b"\0", 1)[0].decode())
+    except UnicodeDecodeError:
+        name, fmt, cols = _decode_str(name), _decode_str(fmt), _decode_str(cols)
+    return raw[0], raw[1], name, fmt, cols.split(",") if cols else []
 
 
 _RAW_FORMAT_CACHE: dict[bytes, _Format] = {}
 
 
 def _format_of_raw(raw: bytes) -> _Format:
-    """The _Format of one FMT record's payload bytes; cached on those bytes (they define the layout entirely),
-    bounded like _FORMAT_CACHE."""
+    """The _Format of one FMT record's payload bytes, shared between logs (ArduPilot's definitions repeat from
+    log to log; a _Format is never modified after construction, its lazily built parts do not depend on when
+    they are built). Cached on those bytes (they define the layout entirely); bounded, so a hostile stream of
+    distinct FMT records cannot grow it without limit."""
     f = _RAW_FORMAT_CACHE.get(raw)
     if f is None:
-        f = _format(*_fmt_def(raw))
+        f = _Format(*_fmt_def(raw))
         if len(_RAW_FORMAT_CACHE) < _FORMAT_CACHE_MAX:
             _RAW_FORMAT_CACHE[raw] = f
     return f
 
 
-def _columns(fmt: _Format, rec: np.ndarray) -> dict[str, np.ndarray]:
-    """Every column of a type's records, decoded as pymavlink gives them on attribute access."""
+def _columns(fmt: _Format, recs: _Records, sel: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Every column of a type's records (``sel``: of the selected ones), decoded as pymavlink gives them on
+    attribute access."""
     out: dict[str, np.ndarray] = {}
     for col, ch in zip(fmt.columns, fmt.fmt):
         _, mult, kind = FORMAT_CHARS[ch]
-        v = rec[col]
+        v = recs.field(col)
+        if sel is not None:
+            v = v[sel]
         if kind == "s":
             out[col] = _strings(v, raw=(fmt.name == "FILE" and ch == "Z"))
         elif kind == "a":
@@ -416,15 +504,25 @@ def _columns(fmt: _Format, rec: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def _column(fmt: _Format, rec: np.ndarray, col: str) -> np.ndarray:
-    """One (non-array) column of a type's records, decoded as in _columns."""
+def _column(fmt: _Format, recs: _Records, col: str) -> np.ndarray:
+    """One (non-array) column of a type's records, decoded as in _columns (the record dtype is not needed)."""
     _, mult, kind = fmt.kinds[col]
-    v = rec[col]
+    v = recs.field(col)
     if kind == "s":
         return _strings(v, raw=(fmt.name == "FILE" and fmt.fmt[fmt.columns.index(col)] == "Z"))
     if mult is not None:
         return v.astype(np.float64) / (1.0 / mult)
     return v
+
+
+def _median(x: np.ndarray) -> float:
+    """np.median of a non-empty float64 array without NaN, by one partition (np.median's own arithmetic: the
+    middle value, or the mean of the two middle values)."""
+    k = x.size // 2
+    if x.size % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, (k - 1, k))
+    return float((part[k - 1] + part[k]) / 2)
 
 
 def _time_of(cols: dict[str, np.ndarray]) -> np.ndarray | None:
@@ -475,7 +573,6 @@ def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
         fmt_block = packed[bstart[FMT_TYPE]:bstart[FMT_TYPE + 1]]
     # FMT records are decoded only for the types that have records (and to name a truncated record).
     fmt_raw = fmt_block.tobytes()
-    builtin_fmt = _format(FMT_TYPE, FMT_LEN, "FMT", "BBnNZ", ["Type", "Length", "Name", "Format", "Columns"])
     fmt_row_of = {k: i for i, k in enumerate(fmt_idx.tolist())}  # walk index -> FMT record number
     by_record: dict[int, _Format] = {}
 
@@ -503,7 +600,7 @@ def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
         for v, sel in versions:
             fmt = format_at(v)
             if t == FMT_TYPE and (fmt is None or fmt.error):
-                fmt = builtin_fmt
+                fmt = _BUILTIN_FMT
             if fmt is None:
                 continue
             n = counts_l[t] if sel is None else sel.size
@@ -515,11 +612,11 @@ def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
                 parts.setdefault("FMT", [])
                 continue
             if sel is None:
-                rec = np.ndarray((n,), fmt.dtype, packed, bstart_l[t])
+                rec = _Records(fmt, packed, bstart_l[t], n)
                 if fmt.name not in parts:
                     packed_off[fmt.name] = bstart_l[t]
             else:
-                rec = _gather(buf, pos[sel], fmt.length).view(fmt.dtype).reshape(-1)
+                rec = _Records(fmt, _gather(buf, pos[sel], fmt.length).reshape(-1), 0, sel.size)
             parts.setdefault(fmt.name, []).append((fmt, rec))
 
     # Tables: a structured array per name (columns decoded when asked for), or for a name under several
@@ -538,15 +635,16 @@ def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
                 o = np.argsort(t, kind="stable")
                 merged = {k: v[o] for k, v in merged.items()}
             merged_cols[name] = merged
-    decoded_cache: dict[str, dict[str, np.ndarray]] = {}
+    decoded_cache: dict[str, _Columns] = {}
 
-    def table(name: str) -> dict[str, np.ndarray] | None:
+    def table(name: str) -> Mapping[str, np.ndarray] | None:
+        """A table's decoded columns (each decoded when first looked at)."""
         if name in merged_cols:
             return merged_cols[name]
         if name not in records:
             return None
         if name not in decoded_cache:
-            decoded_cache[name] = _columns(*records[name])
+            decoded_cache[name] = _Columns(*records[name])
         return decoded_cache[name]
 
     # Units (FMTU/UNIT/MULT) and instance fields.
@@ -613,7 +711,12 @@ def read_dataflash(path: str | os.PathLike, **options: Any) -> RawLog:
             if t is not None and t.size:
                 extra.append(t)
     timed_sizes = all_t.size + sum(t.size for t in extra)
-    ref_t = float(np.median(np.concatenate([all_t] + extra) if extra else all_t)) if timed_sizes else 0.0
+    if not timed_sizes:
+        ref_t = 0.0
+    elif extra:  # decoded times (may hold NaN)
+        ref_t = float(np.median(np.concatenate([all_t] + extra)))
+    else:
+        ref_t = _median(all_t)
 
     # Streams: one per type, or per instance for multi-instance types; DataFrames built on first access.
     builders: dict[str, Any] = {}
@@ -758,11 +861,11 @@ def _instance_values(src: Any, inst: str | None) -> np.ndarray | None:
         return None
     if isinstance(src, dict):
         return src.get(inst)
-    fmt, rec = src
+    fmt, recs = src
     kind = fmt.kinds.get(inst)
     if kind is None or kind[2] == "a":
         return None
-    return _column(fmt, rec, inst)
+    return _column(fmt, recs, inst)
 
 
 def _frame_builder(ts: np.ndarray, src: Any, sel: np.ndarray | None) -> ColumnSource:
@@ -772,8 +875,8 @@ def _frame_builder(ts: np.ndarray, src: Any, sel: np.ndarray | None) -> ColumnSo
         if isinstance(src, dict):
             cols = src if sel is None else {k: v[sel] for k, v in src.items()}
         else:
-            fmt, rec = src
-            cols = _columns(fmt, rec if sel is None else rec[sel])
+            fmt, recs = src
+            cols = _columns(fmt, recs, sel)
         frame = {"time": ts}
         frame.update(cols)
         return frame
