@@ -149,7 +149,6 @@ def _kinematic_rts(acc, meas_idx, meas, dt, q_acc, q_bias, r_pos, r_vel, p0_bias
     ``meas`` (M, 2) at samples ``meas_idx``. Returns the smoothed (N, 3) states."""
     n = len(acc)
     F = np.array([[1.0, dt, -0.5 * dt * dt], [0.0, 1.0, -dt], [0.0, 0.0, 1.0]])
-    Gv = np.array([0.5 * dt * dt, dt, 0.0])
     # white acceleration noise of spectral density q_acc and bias random walk q_bias, integrated exactly
     Q = np.zeros((3, 3))
     Q[0, 0] = q_acc * dt ** 3 / 3.0
@@ -167,7 +166,10 @@ def _kinematic_rts(acc, meas_idx, meas, dt, q_acc, q_bias, r_pos, r_vel, p0_bias
     Rm = np.diag(np.array([r_pos, r_vel]))
     for k in range(n):
         if k > 0:
-            x = F @ x + Gv * acc[k - 1]
+            # the acceleration linear between samples (exact integration; a forward rectangle would put the
+            # velocity half a sample late, 1 cm/s in the benchmark's 2 Hz heave motion)
+            a0, a1 = acc[k - 1], acc[k]
+            x = F @ x + np.array([dt * dt * (2.0 * a0 + a1) / 6.0, 0.5 * dt * (a0 + a1), 0.0])
             P = F @ P @ F.T + Q
         xp_all[k] = x
         Pp_all[k] = P
