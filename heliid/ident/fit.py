@@ -74,14 +74,16 @@ def select_pairs(frf: FRF, pairs: Sequence | None = None, coherence_min: float =
                  ) -> list[FitPair]:
     """Fit points of each pair: coherence >= coherence_min inside the pair's range.
 
-    pairs : None (every pair with at least ``min_points`` good points, default a quarter of the grid),
-        or a list of "output/input" strings or (output, input) tuples.
+    pairs : None (every pair with at least ``min_points`` good points, default one octave's worth of the
+        log-spaced grid, at least 8), or a list of "output/input" strings or (output, input) tuples.
     ranges : optional {"output/input": (w_min, w_max)} in rad/s.
     """
     ranges = ranges or {}
     w = frf.freq_rad_s
-    if min_points is None:
-        min_points = max(8, len(w) // 4)
+    if min_points is None:  # an octave of coherent points (was a quarter of the grid: 30 of 120 points over
+        # 0.2-40 rad/s, which dropped ax/delta_lon at 29 points under the instrument estimate's lower coherence)
+        per_octave = (len(w) - 1) / max(np.log2(w[-1] / w[0]), 1e-9) if len(w) > 1 else len(w)
+        min_points = max(8, int(round(per_octave)))
     explicit = pairs is not None
     if pairs is None:
         pairs = [(o, i) for o in frf.outputs for i in frf.inputs]

@@ -94,8 +94,9 @@ def reduce_structure(fit: StateSpaceFit, cr_max: float = CR_MAX_PERCENT, insens_
                      max_steps: int = 20, progress: Callable[[float], None] | None = None, **fit_kwargs
                      ) -> tuple[StateSpaceFit, FitStats, list[dict[str, Any]]]:
     """Drop the worst parameter (largest insensitivity above ``insens_max``, else largest CR above
-    ``cr_max``), refit, repeat. A removable parameter (a derivative) is fixed at zero, a structural one
-    (time constant, control power, delay) at its fitted value. Returns the final fit, stats and a log.
+    ``cr_max``), refit, repeat. A removable parameter (a derivative) is fixed at zero (at its physical
+    prior where it has one, ``Param.prior``: A_b, B_a), a structural one (time constant, control power,
+    delay) at its fitted value. Returns the final fit, stats and a log.
     """
     stats = fit_statistics(fit)
     log: list[dict[str, Any]] = [_entry(0, None, "initial fit", fit, stats)]
@@ -116,7 +117,8 @@ def reduce_structure(fit: StateSpaceFit, cr_max: float = CR_MAX_PERCENT, insens_
         s = fit.structure.fix([name], to_zero=q.removable)
         fit = fit_statespace(fit.frf, s, pairs=fit.pairs, **fit_kwargs)
         stats = fit_statistics(fit)
-        action = "fixed at 0" if q.removable else f"fixed at {q.value:.6g}"
+        action = (f"fixed at its physical prior {q.prior:.6g}" if q.removable and q.prior is not None
+                  else "fixed at 0" if q.removable else f"fixed at {q.value:.6g}")
         log.append(_entry(step, name, f"{reason}: {action}", fit, stats))
         if progress is not None:
             progress(step / max_steps)

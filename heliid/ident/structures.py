@@ -52,6 +52,8 @@ class Param:
     entries : ((matrix, row, col, scale), ...) with row/col as names (state/input/output) or indices.
         Empty for a delay (``delay_of`` names its input).
     removable : structure reduction may fix it at 0 (a derivative); otherwise it is fixed at its value.
+    prior : physical prior value (None: none): a removable parameter dropped by the reduction is fixed here
+        instead of at 0 (the flapping cross-couplings A_b, B_a of eq. 16, see :data:`PHYSICAL_PRIOR`).
     """
 
     name: str
@@ -64,6 +66,7 @@ class Param:
     description: str = ""
     removable: bool = True
     delay_of: str | None = None
+    prior: float | None = None
 
 
 @dataclass
@@ -192,8 +195,13 @@ class Structure:
 
     def fix(self, names: Iterable[str], to_zero: bool = False) -> "Structure":
         names = set(names)
-        return replace(self, params=[replace(q, free=False, value=0.0 if (to_zero and q.removable) else q.value)
-                                     if q.name in names else q for q in self.params])
+        def dropped(q):
+            if not (to_zero and q.removable):
+                return q.value
+            return 0.0 if q.prior is None else q.prior
+
+        return replace(self, params=[replace(q, free=False, value=dropped(q)) if q.name in names else q
+                                     for q in self.params])
 
     # ------------------------------------------------------------- matrices
     def matrices(self, values=None) -> tuple[np.ndarray, ...]:
@@ -402,6 +410,13 @@ def _actuators(params, inputs, actuators):
     return {u: (wn, zeta, order) for u in inputs}
 
 
+#: removable parameters with a physical closed form that the reduction fixes at that prior (from ``linear=``,
+#: else the closed form) rather than at 0: the flapping cross-couplings of eq. 16 (A_b = -B_a = 8 k_beta /
+#: (gamma Omega^2 I_beta tau)). Hover sweeps with sensor noise rarely determine them (insensitivity > 10 %),
+#: and zero instead of the physical ~1.7 1/s biased inv_tau (+3.4 % against +1.4 % at the prior, benchmark)
+PHYSICAL_PRIOR = ("A_b", "B_a")
+
+
 def _build(name, states, inputs, outputs, spec, fixed, start, linear, free, description, delays=True,
            tau_max=0.2, ties=None, skip=None):
     """spec: [(param, matrix, row, col, default_free, removable, unit, description)].
@@ -437,7 +452,7 @@ def _build(name, states, inputs, outputs, spec, fixed, start, linear, free, desc
         v = lin[key] / ents[0][3] if key in lin else start.get(pname, 0.0)
         lower = 0.0 if pname == "inv_tau" else -math.inf
         params.append(Param(pname, float(v), ents, lower=lower, free=dfree, removable=removable, unit=unit,
-                            description=desc))
+                            description=desc, prior=float(v) if pname in PHYSICAL_PRIOR else None))
     if delays:
         for u in inputs:
             params.append(Param(f"tau_{u.removeprefix('delta_')}", 0.02, (), 0.0, tau_max, True, "s",

@@ -108,3 +108,15 @@ def test_pair_selection_and_reduction():
     assert "N_col" in dropped and "tau_col" in dropped
     assert np.all(st2.insensitivity_percent <= 10) and np.all(st2.cr_percent <= 20)
     assert fit2.structure.param("N_col").value == 0.0  # removable derivative -> fixed at zero
+
+
+def test_default_pair_selection_needs_an_octave_of_coherent_points():
+    """120 points over 0.2-40 rad/s: 16 per octave. A pair with 20 coherent points is fitted, one with 12 not."""
+    w = np.geomspace(0.2, 40.0, 120)
+    coh = np.full((120, 1, 3), 0.3)
+    coh[40:60, 0, 0] = 0.9  # 20 points
+    coh[40:52, 0, 1] = 0.9  # 12 points
+    coh[:, 0, 2] = 0.95
+    frf = FRF(w, np.ones((120, 1, 3), complex), coh, np.full(coh.shape, 0.05), ["a", "b", "c"], ["y"])
+    assert [p.name for p in select_pairs(frf)] == ["y/a", "y/c"]
+    assert [p.name for p in select_pairs(frf, min_points=10)] == ["y/a", "y/b", "y/c"]

@@ -245,3 +245,21 @@ def test_recovers_a_model_that_is_not_ours():
         got = fit.values[n]
         k = st.names.index(n)
         assert abs(got - true) <= max(0.05 * abs(true), 3 * st.cr[k]), (n, got, true, st.cr_percent[k])
+
+
+def test_reduction_fixes_the_flapping_cross_couplings_at_their_physical_prior():
+    """A_b, B_a (eq. 16) dropped by the reduction go to their physical prior, other derivatives to 0."""
+    from heliid.model import HelicopterParams
+
+    p = HelicopterParams.paper()
+    s = paper9(params=p)
+    tau = 48 * p.R_mr / (p.lock_number * p.omega_mr * (3 * p.R_mr - 8 * p.e_mr))  # eq. 14
+    Ab = p.rotor_sense * 8 * p.k_beta / (p.lock_number * p.omega_mr**2 * p.I_beta) / tau  # eq. 16
+    moved = s.with_values({"A_b": 0.3, "B_a": -0.2, "L_col": 5.0, "L_b": 100.0})
+    fixed = moved.fix(["A_b", "B_a", "L_col", "L_b"], to_zero=True)
+    assert fixed.param("A_b").value == pytest.approx(Ab, rel=1e-12)
+    assert fixed.param("B_a").value == pytest.approx(-Ab, rel=1e-12)
+    assert fixed.param("L_col").value == 0.0  # a derivative without a physical prior
+    assert fixed.param("L_b").value == 100.0  # not removable: kept at its value
+    assert not any(fixed.param(n).free for n in ("A_b", "B_a", "L_col", "L_b"))
+    assert moved.fix(["A_b"]).param("A_b").value == 0.3  # to_zero=False keeps the value
