@@ -21,7 +21,8 @@
    ``import_log`` (which also resamples, detects sweeps, checks quality, hashes the file and writes the
    folder atomically) is printed for information.
 
-Best of ``--repeat`` runs each, warm (numba compiled, modules imported). The machine is shared: figures are
+Best of ``--repeat`` runs each, warm (numba compiled, modules imported), the reference and heliid's code called
+in alternation (each round calls each once), so both see the same load. The machine is shared: figures are
 pessimistic, the ratios are what matters.
 """
 
@@ -34,6 +35,7 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -43,6 +45,21 @@ from _timing import best_of
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "data" / "real-logs"
 warnings.simplefilter("ignore")
+
+
+def interleaved_best_of(fns, repeat: int) -> list[float]:
+    """Minimum wall time of each of ``fns`` over ``repeat`` rounds, s; every round calls each once, the order
+    rotated from round to round. A reference and the code compared with it see the same machine load (on a
+    shared machine, timing one block of runs after the other lets a load change between the blocks move the
+    ratio either way)."""
+    times = [[] for _ in fns]
+    for r in range(repeat):
+        for k in range(len(fns)):
+            i = (k + r) % len(fns)
+            t = time.perf_counter()
+            fns[i]()
+            times[i].append(time.perf_counter() - t)
+    return [min(t) for t in times]
 
 
 # ---------------------------------------------------------------- DataFlash
@@ -269,13 +286,12 @@ def bench_dataflash(args, tmp: Path) -> None:
         heliid_dataflash(path)  # warm
         nvals = check_dataflash_values(path)
         nmsg = pymavlink_loop(path)
-        t_ref = best_of(lambda p=path: pymavlink_loop(p), max(1, args.repeat - 1) if path == big else args.repeat)
-        t_ours = best_of(lambda p=path: heliid_dataflash(p), args.repeat)
         from heliid.logs.readers.dataflash import read_dataflash
 
-        t_lazy = best_of(lambda p=path: read_dataflash(p), args.repeat)
-        t_cold = best_of(lambda p=path: read_dataflash_cold(p), args.repeat)
-        t_cols = best_of(lambda p=path: read_dataflash_cold_columns(p), args.repeat)
+        t_ref, t_lazy, t_cold, t_cols, t_ours = interleaved_best_of(
+            [lambda p=path: pymavlink_loop(p), lambda p=path: read_dataflash(p),
+             lambda p=path: read_dataflash_cold(p), lambda p=path: read_dataflash_cold_columns(p),
+             lambda p=path: heliid_dataflash(p)], max(1, args.repeat - 1) if path == big else args.repeat)
         df_ratios.append(t_ref / t_lazy)
         df_ratios_cold.append(t_ref / t_cold)
         df_ratios_cols.append(t_ref / t_cols)
@@ -306,8 +322,8 @@ def bench_ulog(args, tmp: Path) -> None:
         out = tmp / f"pq_{path.stem}"
         out.mkdir(exist_ok=True)
         heliid_ulog_import(path, out)  # warm
-        t_ref = best_of(lambda p=path: pyulog_parse(p), args.repeat)
-        t_imp = best_of(lambda p=path, o=out: heliid_ulog_import(p, o), args.repeat)
+        t_ref, t_imp = interleaved_best_of([lambda p=path: pyulog_parse(p),
+                                            lambda p=path, o=out: heliid_ulog_import(p, o)], args.repeat)
         t_full = best_of(lambda p=path: import_log(p, tmp / f"flight_{p.stem}"), max(1, args.repeat - 1))
         u_ratios.append(t_imp / t_ref)
         name = path.name if path != bigu else f"synthetic {args.scale}x px4_vtol_small"

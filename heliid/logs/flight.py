@@ -85,6 +85,17 @@ class Flight:
 _SMALL_TABLE = 1 << 20  # values; smaller tables are assembled and encoded in memory, then written at once
 
 
+def _dtypes(df: pd.DataFrame) -> list:
+    """``df.dtypes.tolist()``: the per-column dtypes, read from pandas' block manager when it offers them (the
+    dtypes Series costs ~15-25 µs a small table, most of a small table's check), else from ``df.dtypes``."""
+    get = getattr(getattr(df, "_mgr", None), "get_dtypes", None)
+    if get is not None:
+        dtypes = list(get())
+        if len(dtypes) == df.shape[1]:
+            return dtypes
+    return df.dtypes.tolist()
+
+
 def _plain_numeric_columns(df: pd.DataFrame) -> tuple[list[str], list[np.ndarray]] | None:
     """(names, numpy arrays) of the columns if the table is plain (unique str names, native-endian bool, int or
     float32/64 numpy columns, no attrs, a flat unnamed column index): what pyarrow writes directly. None
@@ -93,15 +104,25 @@ def _plain_numeric_columns(df: pd.DataFrame) -> tuple[list[str], list[np.ndarray
     if not len(cols) or df.attrs or cols.nlevels != 1 or cols.name is not None or not cols.is_unique:
         return None
     names = cols.tolist()  # (iterating a str Index element by element is slow)
-    dtypes = df.dtypes.tolist()
+    dtypes = _dtypes(df)
+    all_f64 = True
     for name, dtype in zip(names, dtypes):
         if not isinstance(name, str) or not isinstance(dtype, np.dtype) or dtype.kind not in "biuf" \
                 or (dtype.kind == "f" and dtype.itemsize < 4) or not dtype.isnative:
             return None
-    if all(d == np.float64 for d in dtypes) and len(df) * len(names) <= _SMALL_TABLE:
+        all_f64 = all_f64 and dtype.kind == "f" and dtype.itemsize == 8
+    if all_f64 and len(df) * len(names) <= _SMALL_TABLE:
         values = df.to_numpy()  # one float64 block: a view, else one small copy; columns are its columns
         return names, [values[:, i] for i in range(values.shape[1])]
     return names, [df[name].to_numpy() for name in names]
+
+
+# Parquet options of the direct path. Small tables are stored uncompressed: their encoding is most of a small
+# import's write time (snappy makes the real ULogs' canonical tables 23 % smaller: disk traded for import
+# time where the files are small); large ones keep snappy. No Arrow schema in the file metadata: for plain numeric columns the Parquet schema alone reads
+# back the same dtypes.
+_SMALL_OPTIONS = {"use_dictionary": False, "write_statistics": False, "compression": "none", "store_schema": False}
+_LARGE_OPTIONS = {"use_dictionary": False, "write_statistics": False, "store_schema": False}
 
 
 def write_table(df: pd.DataFrame, path: str | os.PathLike) -> None:
@@ -111,10 +132,10 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike) -> None:
     pandas' own path converts through ``Table.from_pandas`` and adds pandas metadata, which for such a
     table describes nothing ``read_parquet`` needs (a default index, str column names, numpy dtypes) and
     costs about half of the write time of a small table; NaN is stored as null, as pandas stores it. A small
-    table is encoded in memory and written with one call (the same bytes; less per-file overhead). Anything
-    else (strings, categoricals, extension dtypes, attrs) goes through ``DataFrame.to_parquet``. No dictionary
-    encoding and no column statistics: flight tables are numeric samples, for which both cost write time and
-    buy nothing on read.
+    table (up to 2^20 values) is encoded in memory, uncompressed, and written with one system call; a large one
+    is written by pyarrow with snappy. Anything else (strings, categoricals, extension dtypes, attrs) goes
+    through ``DataFrame.to_parquet``. No dictionary encoding and no column statistics: flight tables are
+    numeric samples, for which both cost write time and buy nothing on read.
     """
     plain = _plain_numeric_columns(df)
     if plain is None:
@@ -124,11 +145,20 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike) -> None:
     table = pa.Table.from_arrays([pa.array(a, from_pandas=True) for a in arrays], names=names)
     if len(df) * len(names) <= _SMALL_TABLE:
         sink = pa.BufferOutputStream()
-        pq.write_table(table, sink, use_dictionary=False, write_statistics=False)
-        with open(path, "wb") as f:
-            f.write(sink.getvalue())
+        pq.write_table(table, sink, **_SMALL_OPTIONS)
+        _write_bytes(path, memoryview(sink.getvalue()))
     else:
-        pq.write_table(table, path, use_dictionary=False, write_statistics=False)
+        pq.write_table(table, path, **_LARGE_OPTIONS)
+
+
+def _write_bytes(path: str | os.PathLike, data: memoryview) -> None:
+    """``open(path, "wb").write(data)`` with the os calls (a third of the time of a small file's io stack)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_BINARY", 0), 0o666)
+    try:
+        while data:
+            data = data[os.write(fd, data):]
+    finally:
+        os.close(fd)
 
 
 def write_flight(flight: Flight, path: str | os.PathLike, overwrite: bool = True) -> Path:

@@ -23,7 +23,6 @@ canonical tables of ``channels.json`` and rejects unknown columns (a CSV with a 
 
 from __future__ import annotations
 
-import copy
 import fnmatch
 import functools
 import re
@@ -122,9 +121,7 @@ def apply_profile(
     mode = profile.get("passthrough")
     if mode not in (None, False, "streams", "canonical"):
         raise HeliidError(f"'passthrough' must be 'streams' or 'canonical', not {mode!r}", where)
-    for stream, df in raw.streams.items():
-        if not mode:
-            break
+    for stream, df in (raw.streams.items() if mode else ()):  # (no stream is built without a passthrough)
         if "time" not in df.columns:
             raise LogFormatError(f"stream {stream!r} has no time column", raw.meta.get("path"))
         if mode == "streams":
@@ -258,4 +255,14 @@ def choose_profile(raw: RawLog) -> dict[str, Any]:
             "passthrough": "streams",
             "description": "no shipped profile fits: every stream kept as it is",
         }
-    return copy.deepcopy(best)
+    return _copy_json(best)
+
+
+def _copy_json(obj: Any) -> Any:
+    """A deep copy of JSON data (dicts, lists and immutable scalars: what a profile file holds), as
+    copy.deepcopy gives it, without deepcopy's memo bookkeeping (a third of its time)."""
+    if isinstance(obj, dict):
+        return {k: _copy_json(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_copy_json(v) for v in obj]
+    return obj

@@ -55,7 +55,8 @@ def test_plain_numeric_table_written_by_pyarrow_reads_back_as_pandas_writes_it(t
         a, b = pd.read_parquet(ours), pd.read_parquet(ref)
         pd.testing.assert_frame_equal(a, b, check_exact=True, check_column_type=True)
         pd.testing.assert_frame_equal(a, table.reset_index(drop=True), check_exact=True)
-    # the in-memory encoding of small tables writes the same bytes as pyarrow's file writer
+    # the in-memory encoding of small tables writes the same bytes as pyarrow's file writer (uncompressed, no
+    # Arrow schema)
     floats = df[["time", "p", "nan_col"]]
     write_table(floats, tmp_path / "floats.parquet")
     with open(tmp_path / "floats_direct.parquet", "wb") as f:
@@ -63,9 +64,62 @@ def test_plain_numeric_table_written_by_pyarrow_reads_back_as_pandas_writes_it(t
 
         pq.write_table(pa.Table.from_arrays([pa.array(floats[c].to_numpy(), from_pandas=True) for c in floats],
                                             names=list(floats.columns)), f, use_dictionary=False,
-                       write_statistics=False)
+                       write_statistics=False, compression="none", store_schema=False)
     assert (tmp_path / "floats.parquet").read_bytes() == (tmp_path / "floats_direct.parquet").read_bytes()
+    meta = pq.read_metadata(tmp_path / "floats.parquet")
+    assert {meta.row_group(0).column(i).compression for i in range(3)} == {"UNCOMPRESSED"}
     odd = df.set_axis(pd.Index(df.columns, name="channels"), axis=1)
     write_table(odd, tmp_path / "odd.parquet")  # a named column index: pandas' own path, metadata kept
     assert b"pandas" in pq.read_schema(tmp_path / "odd.parquet").metadata
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "odd.parquet"), df, check_exact=True)
+
+
+def test_large_plain_table_snappy_and_every_dtype_reads_back(tmp_path):
+    """Above 2^20 values the direct path writes snappy (still no Arrow schema); every plain dtype reads back
+    as it was, as from pandas' own file."""
+    import pyarrow.parquet as pq
+
+    from heliid.logs.flight import _SMALL_TABLE, write_table
+
+    rng = np.random.default_rng(8)
+    kinds = ["<f8", "<f4", "<i1", "<i2", "<i4", "<i8", "<u1", "<u2", "<u4", "<u8", "?"]
+    n = _SMALL_TABLE // len(kinds) + 7
+    cols = {"time": np.arange(n) * 0.0025}
+    for k in kinds:
+        dt = np.dtype(k)
+        if dt.kind == "f":
+            v = rng.standard_normal(n).astype(dt)
+            v[::97] = np.nan
+        elif dt.kind == "b":
+            v = rng.random(n) < 0.3
+        else:
+            info = np.iinfo(dt)
+            v = rng.integers(info.min, info.max, n, dtype=dt, endpoint=True)
+        cols[f"c{k}"] = v
+    df = pd.DataFrame(cols)
+    assert len(df) * df.shape[1] > _SMALL_TABLE
+    write_table(df, tmp_path / "big.parquet")
+    df.to_parquet(tmp_path / "big_pandas.parquet", index=False)
+    meta = pq.read_metadata(tmp_path / "big.parquet")
+    assert meta.row_group(0).column(0).compression == "SNAPPY"
+    assert b"ARROW:schema" not in (meta.metadata or {})
+    back = pd.read_parquet(tmp_path / "big.parquet")
+    pd.testing.assert_frame_equal(back, df, check_exact=True)
+    pd.testing.assert_frame_equal(back, pd.read_parquet(tmp_path / "big_pandas.parquet"), check_exact=True)
+
+
+def test_dtypes_helper_equals_pandas_dtypes():
+    from heliid.logs.flight import _dtypes
+
+    n = 5
+    frames = [
+        pd.DataFrame({"a": np.arange(n, dtype=np.int16), "b": np.ones(n), "c": np.ones(n, np.float32),
+                      "d": np.arange(n) > 2, "e": list("abcde")}),
+        pd.DataFrame(np.zeros((n, 3)), columns=["x", "y", "z"]),
+        pd.DataFrame({"cat": pd.Categorical(list("aabba")), "i": pd.array([1, None, 3, 4, 5], dtype="Int64"),
+                      "t": pd.date_range("2020", periods=n, tz="UTC"), "u": np.arange(n, dtype=np.uint64)}),
+        pd.DataFrame({"t": np.arange(n) * 0.1}).assign(v=np.arange(n, dtype=np.int8), w=np.ones(n)),
+        pd.DataFrame(),
+    ]
+    for df in frames:
+        assert _dtypes(df) == df.dtypes.tolist()

@@ -509,6 +509,7 @@ def _version_str(ulog) -> str | None:
 
 
 _PLAIN_TYPES = (int, float, str, bool)
+_PLAIN_SET = frozenset(_PLAIN_TYPES)
 
 
 def _plain(v: Any) -> Any:
@@ -519,6 +520,13 @@ def _plain(v: Any) -> Any:
     if isinstance(v, (bytes, bytearray)):
         return bytes(v).hex()
     return v
+
+
+def _plain_dict(d: Mapping[str, Any]) -> dict[str, Any]:
+    """``{k: _plain(v)}``; a dict of plain values (parameters, in practice) is copied as it is."""
+    if set(map(type, d.values())) <= _PLAIN_SET:
+        return dict(d)
+    return {k: _plain(v) for k, v in d.items()}
 
 
 def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
@@ -647,27 +655,30 @@ def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
     i64_max = int(np.iinfo(np.int64).max)
     stats = _time_scan_all(t_all, starts, min(lo_us, i64_max), min(hi_us, i64_max), lo_us > i64_max).tolist()
     k = 0
+    starts_l = starts.tolist()
     for name, cols in topics:
         if "timestamp" not in cols:
             warnings.append(f"{spath}: {name}: topic has no timestamp field; skipped")
             continue
-        t_us = t_all[starts[k]:starts[k + 1]]
+        t_us = t_all[starts_l[k]:starts_l[k + 1]]
         n_unset, n_bad, first_bad, n_back, back_a, back_b, n_kept, first_kept, last_kept = stats[k]
         k += 1
-        keep = _time_warnings(f"{spath}: {name}", t_us, start_us, (n_unset, n_bad, first_bad, n_back, back_a,
-                                                                    back_b), warnings)
+        keep = None
+        if n_unset or n_bad or n_back:
+            keep = _time_warnings(f"{spath}: {name}", t_us, start_us, (n_unset, n_bad, first_bad, n_back, back_a,
+                                                                        back_b), warnings)
         if n_kept == 0:
             continue  # nothing usable left (the warning says why)
         builders[name] = _stream_builder(cols, t_us, keep)
         if n_kept > 1 and last_kept > first_kept:  # mean rate; the quality report has jitter
             rates[name] = float((n_kept - 1) * 1e6 / (last_kept - first_kept))
 
-    params: dict[str, Any] = {k: _plain(v) for k, v in ulog.initial_parameters.items()}
+    params: dict[str, Any] = _plain_dict(ulog.initial_parameters)
     meta: dict[str, Any] = {
         "source_format": "ulog",
         "start_time_s": start_us * 1e-6,
         "last_time_s": ulog.last_timestamp * 1e-6,
-        "info": {k: _plain(v) for k, v in ulog.msg_info_dict.items()},
+        "info": _plain_dict(ulog.msg_info_dict),
         "sys_name": ulog.msg_info_dict.get("sys_name"),
         "ver_hw": ulog.msg_info_dict.get("ver_hw"),
         "ver_sw": ulog.msg_info_dict.get("ver_sw"),
@@ -680,7 +691,7 @@ def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
         "file_size": size,
     }
     if ulog.has_default_parameters:
-        meta["param_defaults"] = {k: _plain(v) for k, v in ulog.get_default_parameters(0).items()}
+        meta["param_defaults"] = _plain_dict(ulog.get_default_parameters(0))
     messages = [{"time": m.timestamp * 1e-6, "level": m.log_level_str(), "text": m.message}
                 for m in ulog.logged_messages]
     for tag, items in ulog.logged_messages_tagged.items():
