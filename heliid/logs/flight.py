@@ -96,6 +96,21 @@ def _dtypes(df: pd.DataFrame) -> list:
     return df.dtypes.tolist()
 
 
+_NAMES: dict[int, tuple[pd.Index, list[str]]] = {}
+
+
+def _names_of(cols: pd.Index) -> list[str]:
+    """``cols.tolist()`` (not to be modified), remembered per Index object: an Index is immutable, and the mapping
+    builds its tables on a few shared column indexes (a str Index's tolist costs ~5-10 µs). Bounded."""
+    hit = _NAMES.get(id(cols))
+    if hit is not None and hit[0] is cols:
+        return hit[1]
+    names = cols.tolist()  # (iterating a str Index element by element is slow)
+    if len(_NAMES) < 4096:
+        _NAMES[id(cols)] = (cols, names)  # (the entry keeps the Index alive: its id is not reused)
+    return names
+
+
 def _plain_numeric_columns(df: pd.DataFrame) -> tuple[list[str], list[np.ndarray]] | None:
     """(names, numpy arrays) of the columns if the table is plain (unique str names, native-endian bool, int or
     float32/64 numpy columns, no attrs, a flat unnamed column index): what pyarrow writes directly. None
@@ -103,7 +118,7 @@ def _plain_numeric_columns(df: pd.DataFrame) -> tuple[list[str], list[np.ndarray
     cols = df.columns
     if not len(cols) or df.attrs or cols.nlevels != 1 or cols.name is not None or not cols.is_unique:
         return None
-    names = cols.tolist()  # (iterating a str Index element by element is slow)
+    names = _names_of(cols)
     dtypes = _dtypes(df)
     all_f64 = True
     for name, dtype in zip(names, dtypes):
@@ -119,8 +134,8 @@ def _plain_numeric_columns(df: pd.DataFrame) -> tuple[list[str], list[np.ndarray
 
 # Parquet options of the direct path. Small tables are stored uncompressed: their encoding is most of a small
 # import's write time (snappy makes the real ULogs' canonical tables 23 % smaller: disk traded for import
-# time where the files are small); large ones keep snappy. No Arrow schema in the file metadata: for plain numeric columns the Parquet schema alone reads
-# back the same dtypes.
+# time where the files are small); large ones keep snappy. No Arrow schema in the file metadata: for plain
+# numeric columns the Parquet schema alone reads back the same dtypes.
 _SMALL_OPTIONS = {"use_dictionary": False, "write_statistics": False, "compression": "none", "store_schema": False}
 _LARGE_OPTIONS = {"use_dictionary": False, "write_statistics": False, "store_schema": False}
 

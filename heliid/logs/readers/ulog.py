@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import os
 import warnings as _warnings
 from collections.abc import Callable, Iterator, Mapping, MutableMapping
@@ -637,9 +638,8 @@ def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
     # Every topic's sample times (µs) and their checks in one compiled pass over all topics at once.
     topics = [(f"{d.name}.{d.multi_id}", d.data) for d in ulog.data_list]
     timed = [cols for _, cols in topics if "timestamp" in cols]
-    sizes = [len(cols["timestamp"]) for cols in timed]
-    starts = np.zeros(len(timed) + 1, np.int64)
-    np.cumsum(sizes, out=starts[1:])
+    starts_l = [0, *itertools.accumulate(len(cols["timestamp"]) for cols in timed)]
+    starts = np.array(starts_l, np.int64)
     lo_us, hi_us = start_us - _MAX_BEFORE_START_US, start_us + _MAX_SPAN_US
     if timed:
         t_all = np.concatenate([c["timestamp"] for c in timed], dtype=np.int64, casting="unsafe")
@@ -655,7 +655,6 @@ def read_ulog(path: str | os.PathLike, **options: Any) -> RawLog:
     i64_max = int(np.iinfo(np.int64).max)
     stats = _time_scan_all(t_all, starts, min(lo_us, i64_max), min(hi_us, i64_max), lo_us > i64_max).tolist()
     k = 0
-    starts_l = starts.tolist()
     for name, cols in topics:
         if "timestamp" not in cols:
             warnings.append(f"{spath}: {name}: topic has no timestamp field; skipped")
