@@ -16,6 +16,9 @@ FRF truth = the full 23-state linearization (servos, gyro loop, translation, hea
 floor (its truth-parameter response vs the full model) is printed beside the identified model's error.
 Speed: FRFs (5 windows, 4 inputs x 9 outputs, 20 min at 200 Hz) and the 9-state fit with CR statistics,
 each against a straightforward scipy.signal.csd + scipy.optimize.least_squares baseline run here.
+FRF estimator: the pipeline's default, the instrument (joint input-output) estimate with the excitation the
+simulator logs (``exc_*``), with paper9's structure validity floors; the former H1 runs (paper9 also without
+the validity floor) are printed as baselines from the same flights.
 """
 
 from __future__ import annotations
@@ -79,15 +82,19 @@ def _full_response(lin, outputs, w):
     return C[None] @ X + D[None]
 
 
-def accuracy_one(name, params, flights, lin, prior, prior_lin, reduce=True):
+def accuracy_one(name, params, flights, lin, prior, prior_lin, reduce=True, label="", **kw):
     from heliid.ident.structures import get_structure
 
     truth_s = get_structure(name, linear=lin, params=params)
     truth = {q.name: q.value for q in truth_s.params}
     t0 = time.perf_counter()
-    res = identify_freq(flights, name, params=prior, linear=prior_lin, truth=truth, reduce=reduce)
-    print(f"-- {name}: identify_freq {time.perf_counter() - t0:.1f} s, J_ave = {res.fit.J_ave:.1f} (target <= 50)"
-          + ("" if reduce else "  [no structure reduction: every default-free parameter is reported]"))
+    res = identify_freq(flights, name, params=prior, linear=prior_lin, truth=truth, reduce=reduce, **kw)
+    st = res.model.extra["provenance"]["settings"]
+    print(f"-- {name}{label}: identify_freq {time.perf_counter() - t0:.1f} s, J_ave = {res.fit.J_ave:.1f} "
+          "(target <= 50)" + ("" if reduce else "  [no structure reduction: every default-free parameter is reported]"))
+    print(f"  FRF estimator: {st['frf_estimator']} ({st['frf_estimator_reason']}); structure validity floors "
+          + (", ".join(f"{k} {v:.2f}" for k, v in st["structure_valid_from_rad_s"].items()
+                       if k.split("/")[0] in ("p", "q", "r")) or "none") + " rad/s")
     for k, v in res.fit.cost.items():
         print(f"    J {k:16s} {v:7.1f}")
     unseen = res.model.extra["provenance"]["settings"].get("fixed_unseen")
@@ -163,10 +170,19 @@ def accuracy():
                            k_lat=params.k_lat * 0.85, k_lon=params.k_lon * 1.1)
     prior_lin = linearize(prior, trim(prior, height=5.0))
     # paper9 is the issue's "9-state model"; hover (u, v, w, fitted on p, q, r, ax, ay, az) is the structure
-    # that can reach the truth: reported reduced (the pipeline's output) and unreduced (every default-free one)
-    return {"paper9": accuracy_one("paper9", params, flights, lin, prior, prior_lin),
-            "hover": accuracy_one("hover", params, flights, lin, prior, prior_lin),
-            "hover (unreduced)": accuracy_one("hover", params, flights, lin, prior, prior_lin, reduce=False)}
+    # that can reach the truth: reported reduced (the pipeline's output) and unreduced (every default-free one).
+    # Defaults: the instrument FRF estimate (the flights log their excitation) and paper9's validity floors;
+    # baselines in the same run: H1 (and for paper9 the sweep floor alone), as before.
+    h1 = {"estimator": "H1"}
+    out = {"paper9": accuracy_one("paper9", params, flights, lin, prior, prior_lin),
+           "paper9 H1": accuracy_one("paper9", params, flights, lin, prior, prior_lin, label=" [baseline: H1, "
+                                     "sweep floor only]", structure_floor=False, **h1)}
+    out["hover"] = accuracy_one("hover", params, flights, lin, prior, prior_lin)
+    out["hover H1"] = accuracy_one("hover", params, flights, lin, prior, prior_lin, label=" [baseline: H1]", **h1)
+    out["hover (unreduced)"] = accuracy_one("hover", params, flights, lin, prior, prior_lin, reduce=False)
+    out["hover (unreduced) H1"] = accuracy_one("hover", params, flights, lin, prior, prior_lin, reduce=False,
+                                               label=" [baseline: H1]", **h1)
+    return out
 
 
 SCATTER_FREE = {"paper9": ["L_b", "M_a", "inv_tau", "B_lat", "A_lon", "N_r", "N_servo",
