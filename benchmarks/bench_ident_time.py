@@ -13,6 +13,7 @@ flight for its timing.
 Run: python benchmarks/bench_ident_time.py   (about 12 minutes on a shared 2-core machine)
      python benchmarks/bench_ident_time.py --gust   (the E' part only, about 9 minutes: the baselines run too)
      python benchmarks/bench_ident_time.py --only greybox|verify|gust   (one part; comma-separated for several)
+     python benchmarks/bench_ident_time.py --only gust-seeds   (opt-in: the E' designs with seeds 31-34)
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 from heliid.ident.greybox import GreyBox
 from heliid.ident.ground_effect import fit_ground_effect
 from heliid.ident.gust import (
+    PREFILTER_HZ,
     body_wind,
     default_free,
     fit_e_frequency,
@@ -89,12 +91,15 @@ def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep a
     fits, secs = {}, {}
     runs = {"time": (fit_e_time, tabs, {"actuators": act}),
             "frequency": (fit_e_frequency, tabs, {"actuators": act}),
+            # the time method before its prefilter (default PREFILTER_HZ, a 0.1 Hz high-pass): unfiltered signals
+            "time, unfiltered": (fit_e_time, tabs, {"actuators": act, "prefilter_hz": None}),
+            "time, band 0.1-1.91 Hz": (fit_e_time, tabs, {"actuators": act, "prefilter_hz": (0.1, 12.0 / (2 * np.pi))}),
             # baselines in the same run: the relative wind; no series servos; the wind as one more MISO input.
             # The last two rows are the methods as they were before (relative wind, no servos, MISO)
             "time, relative wind": (fit_e_time, rel, {"actuators": act}),
             "frequency, relative wind": (fit_e_frequency, rel, {"actuators": act}),
             "frequency, no servos": (fit_e_frequency, tabs, {}),
-            "time, rel. wind, no servos": (fit_e_time, rel, {}),
+            "time, rel. wind, no servos": (fit_e_time, rel, {"prefilter_hz": None}),
             "frequency, MISO, rel., no servos": (fit_e_frequency, rel, {"conditioning": "miso"})}
     for name, (fun, data, kw) in runs.items():
         t0 = time.perf_counter()
@@ -108,7 +113,8 @@ def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep a
     tic = {}
     for name, E in (("time", ft.E), ("frequency", ff.E), ("physical E'", E_true), ("E' = 0", 0 * E_true)):
         tic[name] = verify(_with_wind_model(model, E), hdf, window_s=10.0, hold="linear", rate_hz=None).tic_mean
-    print(f"\n[1] E' from 300 s of gust-injection flight ({design}, fan peak {peak:g} m/s + light Dryden), A, B held")
+    print(f"\n[1] E' from 300 s of gust-injection flight ({design}, fan peak {peak:g} m/s + light Dryden), A, B held;"
+          f" time method prefiltered by default ({PREFILTER_HZ[0]:g} Hz high-pass)")
     print("    excitation (measured body wind, rms below 2 Hz conditioned on the controls): "
           + ", ".join(f"{c} {v['rms_conditioned_m_s']:.2f} m/s{'' if v['excited'] else ' (not excited)'}"
                       for c, v in ex.items()))
@@ -118,7 +124,8 @@ def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep a
               f"  [{secs[name]:.1f} s]; held at 0: {', '.join(f'{k} ({v[6:]})' for k, v in f.held.items()) or 'none'}")
     for i, j in free:
         print(f"      E[{model.states[i]:>7},{['u', 'v', 'w'][j]}_wind] truth {E_true[i, j]:+.4f}  time "
-              f"{ft.E[i, j]:+.4f} +- {ft.cr[i, j]:.4f}  freq {ff.E[i, j]:+.4f} +- {ff.cr[i, j]:.4f}  (before: time "
+              f"{ft.E[i, j]:+.4f} +- {ft.cr[i, j]:.4f}  freq {ff.E[i, j]:+.4f} +- {ff.cr[i, j]:.4f}  (time unfiltered "
+              f"{fits['time, unfiltered'].E[i, j]:+.4f}; before: time "
               f"{fits['time, rel. wind, no servos'].E[i, j]:+.4f}, MISO "
               f"{fits['frequency, MISO, rel., no servos'].E[i, j]:+.4f})")
     print("    held-out gust flight (predicted without the servos), mean TIC over phi, theta, p, q, r, psi: "
@@ -137,6 +144,39 @@ def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep a
     print(f"    linearize() at the flights' mean wind (NED {wn[0]:+.2f}, {wn[1]:+.2f}, {wn[2]:+.2f} m/s): E[r,w] "
           f"{E_mean[6, 2]:+.4f} (zero wind {E_true[6, 2]:+.4f}); error against it: time "
           f"{100 * relative_frobenius(ft.E, E_mean):.1f} %, frequency {100 * relative_frobenius(ff.E, E_mean):.1f} %")
+
+
+def bench_gust_seeds(model, E_true, pairs=((31, 32), (33, 34))) -> None:
+    """The three E' designs flown with other seeds: is the time method's default band robust to the weather?"""
+    u0 = model.trim["u"]
+    free = default_free(model.states, E_true)
+    act = series_actuators(model)
+    rates = ["p", "q", "r"]
+    rr = [model.outputs.index(o) for o in rates]
+    print("\n[1c] E' designs with other seeds (300 s each, 3 m/s unless said; rel. Frobenius error vs hover "
+          "linearize(), target <= 15 %)")
+    for s1, s2 in pairs:
+        for peak, design in ((3.0, "steps across + sweep along the nose"), (1.5, "steps across + sweep along the nose"),
+                             (3.0, "two sweeps along the nose")):
+            (k1, d1), (k2, d2) = GUST_DESIGNS[design]
+            fl = [gust_flight(s1, 150.0, k1, d1, peak), gust_flight(s2, 150.0, k2, d2, peak)]
+            absolute = [body_wind(flight_table(f)) for f in fl]
+            ex = wind_excitation(absolute, model.inputs)
+            tabs = [t.assign(**{i: t[i] - u0[i] for i in model.inputs}) for t in absolute]
+            args = (model.A, model.B)
+            fits = {
+                "time unfiltered": fit_e_time(*args, model.C, model.D, tabs, model.inputs, model.outputs, model.states,
+                                              free, excitation=ex, actuators=act, prefilter_hz=None),
+                "time (default band)": fit_e_time(*args, model.C, model.D, tabs, model.inputs, model.outputs,
+                                                  model.states, free, excitation=ex, actuators=act),
+                "time, rates only": fit_e_time(*args, model.C[rr], model.D[rr], tabs, model.inputs, rates, model.states,
+                                               free, excitation=ex, actuators=act),
+                "frequency": fit_e_frequency(*args, model.C, model.D, tabs, model.inputs, model.outputs, model.states,
+                                             free, excitation=ex, actuators=act)}
+            wn = np.vstack([np.asarray(flight_table(f)[["wind_n", "wind_e"]]) for f in fl]).mean(axis=0)
+            print(f"    seeds {s1}-{s2}, {design}, {peak:g} m/s (mean wind N {wn[0]:+.2f}, E {wn[1]:+.2f} m/s): "
+                  + "; ".join(f"{k} {100 * relative_frobenius(f.E, E_true):.1f} % (E[r,v] {f.E[6, 1]:+.2f})"
+                              for k, f in fits.items()))
 
 
 def bench_gust_hover(peak: float = 1.5) -> None:
@@ -370,14 +410,17 @@ def main() -> None:
     if "--only" in sys.argv:  # --only greybox|verify|gust (comma-separated for several)
         k = sys.argv.index("--only")
         parts = set(sys.argv[k + 1].split(",")) if k + 1 < len(sys.argv) else set()
-        bad = parts - {"gust", "greybox", "verify"}
+        bad = parts - {"gust", "greybox", "verify", "gust-seeds"}
         if bad or not parts:
-            sys.exit(f"--only takes gust, greybox or verify (comma-separated), got {', '.join(sorted(bad)) or 'none'}")
+            sys.exit("--only takes gust, gust-seeds, greybox or verify (comma-separated), got "
+                     f"{', '.join(sorted(bad)) or 'none'}")
     if "gust" in parts:
         for peak in (3.0, 1.5):
             bench_gust(model, lin9.E, peak)
         bench_gust(model, lin9.E, 3.0, "two sweeps along the nose")
         bench_gust_hover()
+    if "gust-seeds" in parts:  # opt-in (about 5 minutes): the E' designs with other seeds
+        bench_gust_seeds(model, lin9.E)
     if "greybox" in parts:
         bench_greybox()
         bench_greybox_calibration()

@@ -29,6 +29,9 @@ initial states are estimated, two ways:
 (b) ``"time"``: output error with the wind as extra inputs; the outputs are linear in E', so the
     Levenberg-Marquardt iterations of :class:`heliid.ident.time.OutputError` converge at once and the
     Cramer-Rao bounds are those of the weighted linear least squares. Windows re-initialise the state.
+    By default controls, wind and outputs first pass the same 0.1 Hz high-pass (:func:`prefilter`,
+    ``prefilter_hz``): the time-domain counterpart of a fit range, which leaves the linear model's
+    relation unchanged and removes the quasi-static response at the fan's mean-wind operating point.
 
 Which entries are free (:func:`default_free`): the non-zero pattern of the physical model's E'
 (``linearize``) when one is given; else every entry in the rows of states that are not pure kinematics.
@@ -73,7 +76,7 @@ from heliid.ident.verify import VerificationResult, flight_table, series_actuato
 __all__ = ["WIND_BODY", "NoWindMeasurementError", "require_wind", "body_wind", "physical_e", "GustFit", "GustResult",
            "fit_e_time", "fit_e_frequency", "default_free", "identify_gust", "relative_frobenius",
            "wind_excitation", "NOT_EXCITED", "remove_controls", "WIND_MEASURED",
-           "actuator_response", "series_actuators", "with_actuators"]
+           "actuator_response", "series_actuators", "with_actuators", "prefilter", "PREFILTER_HZ"]
 
 WIND_NED = ("wind_n", "wind_e", "wind_d")
 WIND_BODY = ["u_wind", "v_wind", "w_wind"]
@@ -313,15 +316,100 @@ def _concat(tables: Sequence[pd.DataFrame], columns: Sequence[str]) -> tuple[np.
     return np.vstack(arrays), np.arange(k) * dts[0], segs
 
 
+PREFILTER_HZ: tuple[float | None, float | None] = (0.1, None)  # fit_e_time's default band: 0.1 Hz high-pass
+PREFILTER_ORDER = 2  # Butterworth order of each edge (applied forward and backward: zero phase)
+
+
+def _band(prefilter_hz) -> tuple[float | None, float | None] | None:
+    """(low, high) Hz of a prefilter argument: None (off), a number (high-pass corner) or a pair."""
+    if prefilter_hz is None:
+        return None
+    if np.isscalar(prefilter_hz):
+        lo, hi = float(prefilter_hz), None
+    else:
+        vals = list(prefilter_hz)
+        if len(vals) != 2:
+            raise IdentificationError(f"prefilter_hz takes a corner or a (low, high) pair in Hz, got {prefilter_hz!r}")
+        lo, hi = (None if v is None else float(v) for v in vals)
+    for v in (lo, hi):
+        if v is not None and not (np.isfinite(v) and v > 0):
+            raise IdentificationError(f"prefilter corners must be positive frequencies in Hz, got {prefilter_hz!r}")
+    if lo is not None and hi is not None and not lo < hi:
+        raise IdentificationError(f"prefilter band needs low < high, got {lo:g} and {hi:g} Hz")
+    return None if lo is None and hi is None else (lo, hi)
+
+
+def prefilter(tables: Sequence[pd.DataFrame], columns: Sequence[str], band_hz, order: int = PREFILTER_ORDER,
+              trim_s: float | None = None) -> list[pd.DataFrame]:
+    """Copies of the tables with ``columns`` passed through the same linear band-pass (or high-pass, or
+    low-pass) filter, and the filter's start-up and end transients cut off.
+
+    The time-domain counterpart of a frequency-domain fit range. A linear time-invariant filter F commutes
+    with a linear model: if ``x' = A x + B u + E' w`` then ``F x`` obeys the same equation driven by
+    ``F u`` and ``F w``, so the relation between filtered inputs and filtered outputs is the same model,
+    and output error identifies the same E' from them (windows re-estimate the filtered initial state).
+    What the filter removes is what the linear hover model does not describe well: quasi-static offsets
+    of the nonlinear rotor at the fan's mean wind (the operating point moves with it) and slow drifts.
+
+    band_hz : (low, high) corners in Hz, None for an open edge; a number is a high-pass corner.
+    order : Butterworth order per edge; applied forward and backward (``scipy.signal.sosfiltfilt``: zero
+        phase, the same filter on every column, so it does not shift inputs against outputs).
+    trim_s : seconds cut at each end of each table (default ``2 / low`` Hz, e.g. 20 s for 0.1 Hz, or
+        ``2 / high`` without a low corner): the filter's edge transients are not part of the model's response.
+    Each column is detrended linearly first (a constant or a ramp is outside every band that has a low corner).
+    """
+    from scipy import signal
+
+    band = _band(band_hz)
+    if band is None:
+        return [df for df in tables]
+    lo, hi = band
+    out = []
+    for i, df in enumerate(tables):
+        missing = [c for c in columns if c not in df]
+        if missing:
+            raise IdentificationError(f"gust flight {i} lacks channel(s) {', '.join(missing)}")
+        dt = float(np.median(np.diff(np.asarray(df["time"], float))))
+        nyq = 0.5 / dt
+        if hi is not None and hi >= nyq:
+            raise IdentificationError(f"prefilter high corner {hi:g} Hz is not below the Nyquist frequency {nyq:g} Hz")
+        if lo is not None and hi is not None:
+            sos = signal.butter(order, [lo, hi], "bandpass", fs=1 / dt, output="sos")
+        elif lo is not None:
+            sos = signal.butter(order, lo, "highpass", fs=1 / dt, output="sos")
+        else:
+            sos = signal.butter(order, hi, "lowpass", fs=1 / dt, output="sos")
+        cut = int(round((trim_s if trim_s is not None else (2.0 / lo if lo is not None else 2.0 / hi)) / dt))
+        if len(df) <= 2 * cut + 10:
+            raise IdentificationError(f"gust flight {i} ({len(df) * dt:.0f} s) is too short for the prefilter "
+                                      f"(needs well over {2 * cut * dt:.0f} s)")
+        X = np.asarray(df[list(columns)], float)
+        X = signal.detrend(X, axis=0) if lo is not None else X
+        Y = signal.sosfiltfilt(sos, X, axis=0)
+        res = df.copy()
+        res[list(columns)] = Y
+        out.append(res.iloc[cut:len(res) - cut].reset_index(drop=True))
+    return out
+
+
 def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str], outputs: Sequence[str],
                states: Sequence[str], free: Sequence[tuple[int, int]], u_trim: Sequence[float] | None = None,
                window_s: float | None = 10.0, input_delay_s: Sequence[float] | None = None,
                E_hold: np.ndarray | None = None, excitation: dict[str, dict[str, Any]] | None = None,
-               cr_max_percent: float = 50.0, bound_factor: float = 10.0, actuators: dict | None = None) -> GustFit:
+               cr_max_percent: float = 50.0, bound_factor: float = 10.0, actuators: dict | None = None,
+               prefilter_hz: Any = PREFILTER_HZ) -> GustFit:
     """Time-domain estimate of E' with A, B, C, D held (tables must carry u_wind, v_wind, w_wind).
 
     actuators : known servo dynamics in series with the controls, {input: (wn_rad_s, zeta, order)}
         (:func:`series_actuators` of a MODEL.json), simulated as extra states (:func:`with_actuators`).
+    prefilter_hz : the band (Hz) in which E' is fitted (:func:`prefilter`): controls, wind and outputs go
+        through the same zero-phase Butterworth filter first. Default ``PREFILTER_HZ``, a 0.1 Hz high-pass
+        (2nd order), 20 s trimmed at each end of each flight; ``None`` fits the unfiltered signals (the
+        former method). It
+        removes the quasi-static part of the response, where the nonlinear rotor is at the fan's mean-wind
+        operating point rather than hover. Measured on the benchmark (300 s, known servos, against hover
+        ``linearize()``): side-wind steps + nose-wise sweep at 3 m/s 20.5 % -> 6.9 %, the same at 1.5 m/s
+        11.5 % -> 4.2 %, two nose-wise sweeps at 3 m/s 2.5 % -> 6.9 % (less low-frequency information).
 
     excitation : :func:`wind_excitation` of the measured body wind; entries of a column not excited are
         held at ``E_hold`` (the physical E', else 0). Entries with CR > cr_max_percent or implausible
@@ -331,8 +419,12 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
     n, m = B.shape
     Aa, Ba, Ca = with_actuators(A, B, C, inputs, actuators)
     na = Aa.shape[0]
+    band = _band(prefilter_hz)
+    if u_trim is not None:  # deviations from trim before any filter (a low-pass alone keeps the mean)
+        tables = [df.assign(**{i: df[i] - float(u0) for i, u0 in zip(inputs, u_trim)}) for df in tables]
+    tables = prefilter(tables, list(inputs) + WIND_BODY + list(outputs), band)  # the same filter on all
     data, t, segs = _concat(tables, list(inputs) + WIND_BODY + list(outputs))
-    u = data[:, :m] - (np.zeros(m) if u_trim is None else np.asarray(u_trim, float))
+    u = data[:, :m]
     w = data[:, m:m + 3]
     y = data[:, m + 3:]
     free = [(int(i), int(j)) for i, j in free]
@@ -373,7 +465,7 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
     values = dict(zip(active, theta))
     cov_of = {(a, b): cov[ia, ib] for ia, a in enumerate(active) for ib, b in enumerate(active)}
     details = {"window_s": window_s, "samples": int(len(t)), "excitation": excitation,
-               "series_actuators": dict(actuators or {})}
+               "series_actuators": dict(actuators or {}), "prefilter_hz": None if band is None else list(band)}
     if res is not None:
         details.update(iterations=res.iterations, noise_rms=np.sqrt(res.R).tolist())
     return _assemble("time", n, free, states, E_hold, held, values, cov_of, details)
@@ -762,11 +854,11 @@ def _with_wind_model(model: Any, E: np.ndarray) -> Any:
 
 
 def _fit_one(meth, model, C, D, tables, outs, free, window_s, delays, w_max_rad_s, E_physical, excitation,
-             cr_max_percent, actuators) -> GustFit:
+             cr_max_percent, actuators, prefilter_hz=PREFILTER_HZ) -> GustFit:
     if meth == "time":
         return fit_e_time(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
                           window_s=window_s, input_delay_s=delays, E_hold=E_physical, excitation=excitation,
-                          cr_max_percent=cr_max_percent, actuators=actuators)
+                          cr_max_percent=cr_max_percent, actuators=actuators, prefilter_hz=prefilter_hz)
     return fit_e_frequency(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
                            w_max_rad_s=w_max_rad_s, E_hold=E_physical, excitation=excitation,
                            cr_max_percent=cr_max_percent, input_delay_s=delays, actuators=actuators)
@@ -777,7 +869,8 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
                   E_physical: np.ndarray | None = None, outputs: Sequence[str] | None = None,
                   window_s: float | None = 10.0, w_max_rad_s: float = 12.0,
                   relative_wind: bool | str = False, rate_hz: float | None = 50.0,
-                  min_rms_m_s: float = 0.2, min_share: float = 0.2, cr_max_percent: float = 50.0) -> GustResult:
+                  min_rms_m_s: float = 0.2, min_share: float = 0.2, cr_max_percent: float = 50.0,
+                  prefilter_hz: Any = PREFILTER_HZ) -> GustResult:
     """Estimate E' for ``model`` (IdentifiedModel: A, B held) from gust flights; predict ``holdout``.
 
     flights, holdout : Flight objects or uniform DataFrames with the NED wind logged.
@@ -794,6 +887,7 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
     min_rms_m_s, min_share : excitation thresholds of :func:`wind_excitation` (on the measured wind,
         conditioned on the controls); columns below them are held at ``E_physical`` (0 without it).
     cr_max_percent : entries with a larger CR bound are held (both methods).
+    prefilter_hz : the time method's fit band (:func:`fit_e_time`; default a 0.1 Hz high-pass, None = off).
     Held entries are listed per method in ``GustFit.held`` and summarised in ``notes``.
     The estimate written by :meth:`GustResult.apply` is the method with the lower held-out TIC (time if
     no holdout is given: its bounds are exact least-squares bounds).
@@ -846,7 +940,7 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
             raise IdentificationError(f"unknown gust method {meth!r} (frequency, time)")
         try:
             fits[meth] = _fit_one(meth, model, C, D, tables, outs, free, window_s, delays, w_max_rad_s,
-                                  E_physical, excitation, cr_max_percent, actuators)
+                                  E_physical, excitation, cr_max_percent, actuators, prefilter_hz)
             other = {k: v for k, v in fits[meth].held.items() if v != NOT_EXCITED}
             if other:
                 notes.append(f"{meth} method held " + "; ".join(f"{k} ({v[6:]})" for k, v in other.items()))

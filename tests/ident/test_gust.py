@@ -86,13 +86,33 @@ def flights():
 
 
 def test_time_domain_e_recovered(flights):
+    """Unfiltered signals (prefilter_hz=None, the method before the default band)."""
     tabs = [f.assign(delta_lat=f.delta_lat - 0.01) for f in flights]
-    fit = fit_e_time(A, B, C, np.zeros((2, 1)), tabs, INPUTS, OUTPUTS, STATES, FREE)
+    fit = fit_e_time(A, B, C, np.zeros((2, 1)), tabs, INPUTS, OUTPUTS, STATES, FREE, prefilter_hz=None)
     est = np.array([fit.E[i, j] for i, j in FREE])
     tru = np.array([E[i, j] for i, j in FREE])
     crs = np.array([fit.cr[i, j] for i, j in FREE])
     assert np.all(np.abs(est - tru) < 3 * crs), (est, tru, crs)
     assert relative_frobenius(fit.E, E) < 0.05
+
+
+@pytest.mark.parametrize("wind_noise", [0.0, 0.05])
+def test_time_domain_e_recovered_in_the_default_band(wind_noise):
+    """The default band (0.1 Hz high-pass). With an exact anemometer the estimate is within 3 CR of the truth.
+    With 0.05 m/s of white anemometer noise it is attenuated (errors in the wind input, now against the
+    turbulence alone: the fan steps' low frequencies are filtered out): measured E[p,v_wind] -0.581 against
+    -0.600 (3.7 CR), 6.2 % overall, so only the accuracy of the driven entries is tested there."""
+    fl = [body_wind(gust_flight(s, psi=np.radians(273.5), wind_noise=wind_noise)) for s in (1, 2)]
+    tabs = [f.assign(delta_lat=f.delta_lat - 0.01) for f in fl]
+    fit = fit_e_time(A, B, C, np.zeros((2, 1)), tabs, INPUTS, OUTPUTS, STATES, FREE)
+    assert fit.details["prefilter_hz"] == [0.1, None]
+    for e in [(1, 1), (2, 1)]:
+        assert abs(fit.E[e] / E[e] - 1) < 0.05, (e, fit.E[e], E[e])
+    if wind_noise == 0.0:
+        for e in FREE:
+            if not np.isnan(fit.cr[e]):
+                assert abs(fit.E[e] - E[e]) < 3 * fit.cr[e], (e, fit.E[e], E[e], fit.cr[e])
+        assert relative_frobenius(fit.E, E) < 0.05
 
 
 def test_frequency_domain_e_recovered(flights):
@@ -241,3 +261,95 @@ def test_known_servo_recovered_in_both_methods():
             errs[name, a is not None] = relative_frobenius(f.E, E)
     assert errs["frequency", True] < 0.10 and errs["time", True] < 0.05, errs
     assert errs["frequency", False] > errs["frequency", True], errs  # the servo matters to the fit
+
+
+# ------------------------------------------------------------------ prefilter (the time method's fit band)
+def offset_flight(seed, k_offset, tau_offset_s=60.0, T=140.0):
+    """The closed-loop lateral system simulated with scipy's lsim (independent of heliid), plus a slow nonlinear
+    roll moment ``k_offset * lowpass_60s(v_wind^2)`` (rad/s^2): a quasi-static offset that the linear E' does
+    not describe. The logged wind is the true body wind plus 0.05 m/s of white anemometer noise."""
+    from scipy import signal
+
+    rng = np.random.default_rng(seed)
+    dt = 0.01
+    t = np.arange(0, T, dt)
+    exc = sum(0.004 * np.sin(2 * np.pi * f * t + rng.uniform(0, 6)) for f in np.geomspace(0.1, 3, 12))
+    v_w = fan_wind(t, rng)
+    u_w = 0.5 * fan_wind(t + 7.0, rng, level=2.0)
+    offset = k_offset * signal.lsim(([1.0], [tau_offset_s, 1.0]), v_w ** 2, t)[1]
+    Bcl = np.hstack([B, E, np.array([[0.0], [1.0], [0.0]])])  # [control, wind (3), offset into p']
+    _, _, x = signal.lsim((A - B @ K, Bcl, np.eye(3), np.zeros((3, 5))),
+                          np.column_stack([exc, u_w, v_w, np.zeros_like(t), offset]), t)
+    u = (-x @ K.T)[:, 0] + exc
+    y = x[:, :2] + rng.normal(0, [0.0008, 0.004], (len(t), 2))
+    df = pd.DataFrame({"time": t, "phi": y[:, 0], "p": y[:, 1], "theta": 0.0, "psi": 0.0, "delta_lat": u,
+                       "wind_n": u_w + rng.normal(0, 0.05, len(t)), "wind_e": v_w + rng.normal(0, 0.05, len(t)),
+                       "wind_d": rng.normal(0, 0.05, len(t))})
+    return body_wind(df[::2].reset_index(drop=True))
+
+
+def _fit_prefiltered(fl, prefilter_hz):
+    from heliid.ident.gust import wind_excitation
+
+    return fit_e_time(A, B, C, np.zeros((2, 1)), fl, INPUTS, OUTPUTS, STATES, FREE,
+                      excitation=wind_excitation(fl, INPUTS), prefilter_hz=prefilter_hz)
+
+
+BIG = [(1, 1), (2, 1)]  # E[p,v_wind], E[b_s,v_wind]: the entries the side fan drives
+
+
+def test_prefilter_removes_a_slow_nonlinear_offset():
+    """Unfiltered, output error reads the slow offset as wind response (measured 18.5 %); through a 0.2 Hz
+    high-pass on controls, wind and outputs alike, the same data give E' back (measured 0.1 %)."""
+    fl = [offset_flight(s, 0.1) for s in (1, 2)]
+    raw = _fit_prefiltered(fl, None)
+    assert relative_frobenius(raw.E, E) > 0.10, raw.E
+    fit = _fit_prefiltered(fl, (0.2, None))
+    assert fit.details["prefilter_hz"] == [0.2, None]
+    assert relative_frobenius(fit.E, E) < 0.03, fit.E
+    for e in BIG:
+        assert abs(fit.E[e] - E[e]) < 3 * fit.cr[e], (e, fit.E[e], E[e], fit.cr[e])
+
+
+def test_prefilter_default_keeps_a_linear_system_unbiased():
+    """No offset: the default band (0.1 Hz high-pass) identifies the same E' as the unfiltered fit, within its
+    bounds (a filter applied to inputs and outputs alike leaves a linear model's relation unchanged)."""
+    from heliid.ident.gust import PREFILTER_HZ
+
+    fl = [offset_flight(s, 0.0) for s in (1, 2)]
+    fit = _fit_prefiltered(fl, PREFILTER_HZ)
+    assert fit.details["prefilter_hz"] == [0.1, None]
+    assert relative_frobenius(fit.E, E) < 0.05, fit.E
+    for e in BIG:
+        assert abs(fit.E[e] - E[e]) < 3 * fit.cr[e], (e, fit.E[e], E[e], fit.cr[e])
+
+
+def test_prefilter_commutes_with_the_model():
+    """Filtered output of lsim(u) equals lsim of the filtered input, away from the edges the prefilter trims."""
+    from scipy import signal
+
+    from heliid.ident.gust import prefilter
+
+    rng = np.random.default_rng(4)
+    t = np.arange(0, 80, 0.02)
+    u = sum(0.01 * np.sin(2 * np.pi * f * t + rng.uniform(0, 6)) for f in np.geomspace(0.02, 3.0, 15)) + 0.003 * t
+    Acl = A - B @ K
+    _, y, _ = signal.lsim((Acl, B, C, np.zeros((2, 1))), u, t)
+    df = pd.DataFrame({"time": t, "delta_lat": u, "phi": y[:, 0], "p": y[:, 1]})
+    f = prefilter([df], ["delta_lat", "phi", "p"], (0.1, 2.0))[0]
+    assert len(f) == len(df) - 2 * int(round(20.0 / 0.02))  # 2 / 0.1 Hz trimmed at each end
+    _, yf, _ = signal.lsim((Acl, B, C, np.zeros((2, 1))), np.asarray(f["delta_lat"]), np.asarray(f["time"]) - 20.0)
+    mid = slice(len(f) // 4, len(f))  # lsim starts from rest: its own transient decays first
+    for j, o in enumerate(OUTPUTS):
+        ref = np.asarray(f[o])[mid]
+        assert np.std(yf[mid, j] - ref) < 0.02 * np.std(ref), (o, np.std(yf[mid, j] - ref), np.std(ref))
+
+
+@pytest.mark.parametrize("bad", [(0.0, None), (2.0, 1.0), (0.1, 30.0), (1, 2, 3), -1.0])
+def test_prefilter_bad_band_is_one_line_error(bad):
+    from heliid.errors import IdentificationError
+    from heliid.ident.gust import prefilter
+
+    df = pd.DataFrame({"time": np.arange(0, 100, 0.02), "x": 0.0})
+    with pytest.raises(IdentificationError):
+        prefilter([df], ["x"], bad)
