@@ -22,8 +22,8 @@
    folder atomically) is printed for information.
 
 Best of ``--repeat`` runs each, warm (numba compiled, modules imported), the reference and heliid's code called
-in alternation (each round calls each once), so both see the same load. The machine is shared: figures are
-pessimistic, the ratios are what matters.
+in alternation (each round runs each twice, timing the second), so both see the same load. The machine is
+shared: figures are pessimistic, the ratios are what matters.
 """
 
 from __future__ import annotations
@@ -48,14 +48,16 @@ warnings.simplefilter("ignore")
 
 
 def interleaved_best_of(fns, repeat: int) -> list[float]:
-    """Minimum wall time of each of ``fns`` over ``repeat`` rounds, s; every round calls each once, the order
-    rotated from round to round. A reference and the code compared with it see the same machine load (on a
-    shared machine, timing one block of runs after the other lets a load change between the blocks move the
-    ratio either way)."""
+    """Minimum wall time of each of ``fns`` over ``repeat`` rounds, s; every round runs each twice in a row and
+    times the second run (the first warms caches and settles the previous function's garbage, as consecutive
+    runs of one function did), the order rotated from round to round. A reference and the code compared with
+    it see the same machine load (on a shared machine, timing one block of runs after the other lets a load
+    change between the blocks move the ratio either way)."""
     times = [[] for _ in fns]
     for r in range(repeat):
         for k in range(len(fns)):
             i = (k + r) % len(fns)
+            fns[i]()
             t = time.perf_counter()
             fns[i]()
             times[i].append(time.perf_counter() - t)
