@@ -94,6 +94,7 @@ def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep a
             # the time method before its prefilter (default PREFILTER_HZ, a 0.1 Hz high-pass): unfiltered signals
             "time, unfiltered": (fit_e_time, tabs, {"actuators": act, "prefilter_hz": None}),
             "time, band 0.1-1.91 Hz": (fit_e_time, tabs, {"actuators": act, "prefilter_hz": (0.1, 12.0 / (2 * np.pi))}),
+            "time, rates only": (fit_e_time, tabs, {"actuators": act, "outputs": ["p", "q", "r"]}),
             # baselines in the same run: the relative wind; no series servos; the wind as one more MISO input.
             # The last two rows are the methods as they were before (relative wind, no servos, MISO)
             "time, relative wind": (fit_e_time, rel, {"actuators": act}),
@@ -103,7 +104,9 @@ def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep a
             "frequency, MISO, rel., no servos": (fit_e_frequency, rel, {"conditioning": "miso"})}
     for name, (fun, data, kw) in runs.items():
         t0 = time.perf_counter()
-        fits[name] = fun(model.A, model.B, C, D, data, model.inputs, model.outputs, model.states, free, excitation=ex,
+        outs = kw.pop("outputs", model.outputs)  # rates only: the frequency method's outputs
+        rr = [model.outputs.index(o) for o in outs]
+        fits[name] = fun(model.A, model.B, C[rr], D[rr], data, model.inputs, outs, model.states, free, excitation=ex,
                          **kw)
         secs[name] = time.perf_counter() - t0
     ft, ff = fits["time"], fits["frequency"]

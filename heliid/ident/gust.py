@@ -409,7 +409,9 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
         removes the quasi-static part of the response, where the nonlinear rotor is at the fan's mean-wind
         operating point rather than hover. Measured on the benchmark (300 s, known servos, against hover
         ``linearize()``): side-wind steps + nose-wise sweep at 3 m/s 20.5 % -> 6.9 %, the same at 1.5 m/s
-        11.5 % -> 4.2 %, two nose-wise sweeps at 3 m/s 2.5 % -> 6.9 % (less low-frequency information).
+        11.5 % -> 4.2 %, two nose-wise sweeps at 3 m/s 2.5 % -> 6.9 % (less low-frequency information);
+        with seeds 31-34 the same designs improve in all 6 pairs (e.g. 20.2 -> 11.0 %), but 4 of them
+        still miss 15 % (a mean side wind of the turbulence; docs/identification-time.md).
 
     excitation : :func:`wind_excitation` of the measured body wind; entries of a column not excited are
         held at ``E_hold`` (the physical E', else 0). Entries with CR > cr_max_percent or implausible
