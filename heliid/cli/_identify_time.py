@@ -9,7 +9,8 @@ ones each method uses are):
   for PNG figures).
 
 ``run_time``   output error (heliid.ident.time.OutputError) of the structure on the flights, started from
-               ``--model`` (e.g. the frequency-domain result) or from the physical model; writes ``out``.
+               ``--model`` (e.g. the frequency-domain result) or from the physical model, in windows of
+               ``OE_WINDOW_S`` (2 s; a ``window_s`` keyword overrides it); writes ``out``.
 ``run_gust``   E' with A, B held from ``--model``; both methods; with two or more flights the last one is
                held out for the prediction check; writes ``out`` (E, E_source="gust-identified"). Without
                a wind measurement: one line saying so, the physical df/dV_wind printed, exit 2.
@@ -28,7 +29,16 @@ import numpy as np
 from heliid.cli._common import console, err_console, print_table
 from heliid.errors import HeliidError
 
-__all__ = ["run_time", "run_gust", "run_verify"]
+__all__ = ["run_time", "run_gust", "run_verify", "OE_WINDOW_S"]
+
+# Output-error window of ``--method time`` (s; each window re-estimates its initial state). Output error does
+# not model the unmeasured turbulence (process noise) that the stabilizer feeds back, and long windows let it
+# bias the derivatives. Measured (60 s multisine in light Dryden, 9-state paper9 with the known servos, three
+# identification seeds 21-23; verification on 8 doublet-sequence flights, 5 s windows): B_lat -25/-15/-18 %
+# from the physical value with 5 s windows, -16/-7/-14 % with 2 s (1 s, seed 21: -12 %, but N_r +71 %);
+# 1/tau_mr -20/-13/-15 % -> -16/-7/-12 %; mean over flights of the max-over-outputs TIC 0.201/0.186/0.189
+# -> 0.187/0.185/0.186, worst 0.240/0.242/0.241 -> 0.241/0.245/0.243 (target 0.25); the fit twice as fast.
+OE_WINDOW_S = 2.0
 
 
 def _params(params_file):
@@ -125,7 +135,10 @@ def run_time(**opts: Any) -> None:
         ys.append(y)
         k += len(tab)
     t = np.arange(k) * dt
-    res = OutputError(st, window_s=5.0).fit(t, np.vstack(us), np.vstack(ys), segments=segs)
+    window_s = float(opts.get("window_s") or OE_WINDOW_S)
+    if not window_s > 0:
+        raise HeliidError(f"output-error window must be positive seconds, got {window_s:g}")
+    res = OutputError(st, window_s=window_s).fit(t, np.vstack(us), np.vstack(ys), segments=segs)
     A, B, C, D = res.matrices
     vals = st.values_with(res.theta)
     rows = {n: i for i, n in enumerate(res.names)}
@@ -137,7 +150,7 @@ def run_time(**opts: Any) -> None:
                             input_delay_s=dict(zip(st.inputs, map(float, st.delays(vals)))),
                             parameters=parameters, parameter_map=st.parameter_map(),
                             covariance={"names": res.names, "matrix": res.cov.tolist()}, trim=tp.to_dict(),
-                            extra={"fit": {"method": "time-domain output error", "window_s": 5.0,
+                            extra={"fit": {"method": "time-domain output error", "window_s": window_s,
                                            "iterations": res.iterations, "converged": res.converged,
                                            "noise_rms": np.sqrt(res.R).tolist()},
                                    # the known series servos the fit simulated (verify simulates them too)
