@@ -182,7 +182,8 @@ def test_damaged_logs_same_warnings_and_values_cold_and_warm(data):
     for k, df in cold_frames.items():
         pd.testing.assert_frame_equal(warm_frames[k], df, check_exact=True)
     assert repr(warm.params) == repr(cold.params) and warm.messages == cold.messages
-    assert warm.segments == cold.segments and repr(warm.meta) == repr(cold.meta)
+    # repr, not ==: a segment field may be NaN (e.g. SIDS with a damaged TR-TFout), and NaN != NaN
+    assert repr(warm.segments) == repr(cold.segments) and repr(warm.meta) == repr(cold.meta)
 
 
 def test_synthetic_heli_log_cold_equals_warm(tmp_path):
