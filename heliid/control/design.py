@@ -22,6 +22,7 @@ from heliid.control.norms import hinf_norm
 from heliid.control.outer import OuterLoopSettings, check_outer_settings
 from heliid.control.weights import bryson_weights
 from heliid.errors import ArtifactError, SynthesisError
+from heliid.sim.navigation import DEFAULT_NAVIGATION, navigation_gain
 
 __all__ = ["synthesize", "PAPER9_STATES", "ATTITUDE_INPUTS", "feedforward_gain", "kalman_observer",
            "discrete_attitude_controller", "pole_table"]
@@ -169,22 +170,6 @@ def kalman_observer(A, B, E, Cm, h, cfg):
 
 
 PSI_HAT_TAU_S = 0.05  # time constant of psi_hat following the psi measurement (s)
-DEFAULT_NAVIGATION = {"gps_rate_hz": 10.0, "gps_pos_noise_m": 0.05, "gps_vel_noise_m_s": 0.05,
-                      "accel_psd_m_s2": 0.3}
-
-
-def navigation_gain(cfg):
-    """Steady-state Kalman gain (2x2, row-major [[Lpp, Lpv], [Lvp, Lvv]]) of the per-axis position/velocity
-    filter: prediction with the measured acceleration over one GPS period T, measurement [p, v]."""
-    T = 1.0 / float(cfg["gps_rate_hz"])
-    q = float(cfg["accel_psd_m_s2"]) ** 2  # acceleration error spectral density (m/s^2)^2 s
-    Phi = np.array([[1.0, T], [0.0, 1.0]])
-    Q = q * np.array([[T**3 / 3, T**2 / 2], [T**2 / 2, T]])
-    R = np.diag([float(cfg["gps_pos_noise_m"]) ** 2, float(cfg["gps_vel_noise_m_s"]) ** 2])
-    Pp = sla.solve_discrete_are(Phi.T, np.eye(2), Q, R)
-    return Pp @ np.linalg.inv(Pp + R)
-
-
 def discrete_attitude_controller(Ad, Bd, L, Cm, F, G):
     """(Ak, Bk, Ck, Dk) of the onboard attitude controller; inputs v = [y (6), r (3), dcol], outputs du_att.
 

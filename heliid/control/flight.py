@@ -23,6 +23,7 @@ import numpy as np
 from numba import njit
 
 from heliid.sim.controller import STEP_SIGNATURE
+from heliid.sim.navigation import NAV_STATE_SIZE, navigation_update
 
 
 # ----------------------------------------------------------------- prescribed-performance loop (eqs. 26-32)
@@ -144,7 +145,9 @@ P_STRIM, P_ZCOL, P_H, P_SKID, P_GDROP, P_GTAU = _P["spec_trim"], _P["z_col"], _P
     _P["gcol_drop"], _P["gcol_tau"]
 S_VIOL, S_FIRST, S_ENG, S_T0R = _S["bound_violations"], _S["first_violation_t"], _S["engaged"], _S["tau0_raised"]
 S_INT, S_T0, S_TAU0, S_XH, S_GCOL, S_SAT = _S["integ"], _S["t0"], _S["tau0"], _S["xhat"], _S["gcol"], _S["sat"]
-P_NAVL, S_NAV, S_GPS, S_NAVI = _P["nav_L"], _S["nav"], _S["gps_last"], _S["nav_init"]
+P_NAVL, S_NAV = _P["nav_L"], _S["nav"]
+# navigation_update keeps its filter in nav, gps_last, nav_init: one block of NAV_STATE_SIZE
+assert _S["nav_init"] + 1 - S_NAV == NAV_STATE_SIZE and _S["gps_last"] == S_NAV + 6
 
 
 @njit(cache=True)
@@ -160,48 +163,12 @@ def _ground_ease(t, ref, state, prm, s_gcol, p_skid, p_gdrop, p_gtau, h):  # pra
     return on_ground
 
 
-@njit(cache=True)
-def navigation_update(meas, state, prm, h, g):  # pragma: no cover - compiled
-    """GPS/accelerometer fusion (the paper's "GPS fused with integrated velocity"): NED position and velocity.
-
-    Predict every step with the accelerometer rotated to NED (R_nb f_b + g e_z); when a new GPS sample
-    arrives (any of its six values changed), correct with the steady-state Kalman gain nav_L (2x2 per
-    axis, measurement [position, velocity]).
-    """
-    if state[S_NAVI] == 0.0:
-        for j in range(6):
-            state[S_NAV + j] = meas[j]
-            state[S_GPS + j] = meas[j]
-        state[S_NAVI] = 1.0
-    phi, th, psi = meas[6], meas[7], meas[8]
-    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th), math.cos(psi), math.sin(psi)
-    fx, fy, fz = meas[12], meas[13], meas[14]
-    a = (ct * cp * fx + (sf * st * cp - cf * sp) * fy + (cf * st * cp + sf * sp) * fz,  # eq. 2: R_nb f_b
-         ct * sp * fx + (sf * st * sp + cf * cp) * fy + (cf * st * sp - sf * cp) * fz,
-         -st * fx + sf * ct * fy + cf * ct * fz + g)
-    for i in range(3):
-        state[S_NAV + i] += h * state[S_NAV + 3 + i] + 0.5 * h * h * a[i]
-        state[S_NAV + 3 + i] += h * a[i]
-    new = False
-    for j in range(6):
-        if meas[j] != state[S_GPS + j]:
-            new = True
-    if new:
-        for i in range(3):
-            dp = meas[i] - state[S_NAV + i]
-            dv = meas[3 + i] - state[S_NAV + 3 + i]
-            state[S_NAV + i] += prm[P_NAVL] * dp + prm[P_NAVL + 1] * dv
-            state[S_NAV + 3 + i] += prm[P_NAVL + 2] * dp + prm[P_NAVL + 3] * dv
-        for j in range(6):
-            state[S_GPS + j] = meas[j]
-
-
 @njit(STEP_SIGNATURE, cache=True)
 def state_feedback_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - compiled
     h = prm[P_H]
     on_ground = _ground_ease(t, ref, state, prm, S_GCOL, P_SKID, P_GDROP, P_GTAU, h)
     psi = meas[8]
-    navigation_update(meas, state, prm, h, prm[P_G])
+    navigation_update(meas, state, S_NAV, prm, P_NAVL, h, prm[P_G])
     err_p = np.empty(3)
     err_v = np.empty(3)
     acc = np.empty(3)
