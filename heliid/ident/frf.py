@@ -361,15 +361,22 @@ def _condition(gxz, gzz, n_in, n_eff):
     explained = np.real(np.einsum("fio,fio->fo", np.conj(gxy), H))
     mult = np.clip(explained / gyy, 0.0, 1.0)
     g_res = np.maximum(gyy - explained, 0.0)  # output spectrum not explained by any input
+    part, eps = _partial_coherence_and_error(H, gii_r, g_res, n_in, n_eff)
+    # to [f, out, in]
+    return (np.transpose(H, (0, 2, 1)), np.transpose(part, (0, 2, 1)), np.transpose(eps, (0, 2, 1)), mult,
+            np.real(np.diagonal(gxx, axis1=1, axis2=2)), gyy)
+
+
+def _partial_coherence_and_error(H, gii_r, g_res, n_in, n_eff):
+    """Partial coherence and random error [f, in, out] of conditioned FRFs H [f, in, out], from each input's
+    conditioned auto spectrum gii_r [f, in] and the unexplained output spectrum g_res [f, out]; the
+    degrees of freedom lose one per other input (n_in - 1)."""
     a = np.abs(H) ** 2 * gii_r[:, :, None]  # contribution of input i after conditioning
     with np.errstate(invalid="ignore", divide="ignore"):
         part = np.where(a + g_res[:, None, :] > 0, a / (a + g_res[:, None, :]), 0.0)
     part = np.clip(part, 1e-12, 1.0)
     nd = max(n_eff - (n_in - 1), 1.0)
-    eps = np.sqrt(1.0 - part) / (np.sqrt(part) * np.sqrt(2.0 * nd))
-    # to [f, out, in]
-    return (np.transpose(H, (0, 2, 1)), np.transpose(part, (0, 2, 1)), np.transpose(eps, (0, 2, 1)), mult,
-            np.real(np.diagonal(gxx, axis1=1, axis2=2)), gyy)
+    return part, np.sqrt(1.0 - part) / (np.sqrt(part) * np.sqrt(2.0 * nd))
 
 
 def _condition_instrument(gxz, gzz, n_in, n_ref, n_eff):
@@ -398,12 +405,7 @@ def _condition_instrument(gxz, gzz, n_in, n_ref, n_eff):
     g_res = np.maximum(gyy - 2.0 * cross + quad, 0.0)  # G_vv: output spectrum not explained by H u
     with np.errstate(invalid="ignore", divide="ignore"):
         mult = np.clip(np.where(gyy > 0, 1.0 - g_res / gyy, 0.0), 0.0, 1.0)
-    a = np.abs(H) ** 2 * gii_r[:, :, None]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        part = np.where(a + g_res[:, None, :] > 0, a / (a + g_res[:, None, :]), 0.0)
-    part = np.clip(part, 1e-12, 1.0)
-    nd = max(n_eff - (n_in - 1), 1.0)
-    eps = np.sqrt(1.0 - part) / (np.sqrt(part) * np.sqrt(2.0 * nd))
+    part, eps = _partial_coherence_and_error(H, gii_r, g_res, n_in, n_eff)
     return (np.transpose(H, (0, 2, 1)), np.transpose(part, (0, 2, 1)), np.transpose(eps, (0, 2, 1)), mult,
             np.real(np.diagonal(guu, axis1=1, axis2=2)), gyy)
 

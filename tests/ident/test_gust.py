@@ -43,13 +43,19 @@ def fan_wind(t, rng, on_off=((10, 30), (45, 60), (75, 95), (110, 125)), level=3.
     return w
 
 
-def gust_flight(seed, T=140.0, psi=0.0, wind_noise=0.05):
+def _fan_test_inputs(seed, T):
+    """(rng, dt, t, excitation, side and axial fan wind) shared by the synthetic gust flights below."""
     rng = np.random.default_rng(seed)
     dt = 0.01
     t = np.arange(0, T, dt)
     exc = sum(0.004 * np.sin(2 * np.pi * f * t + rng.uniform(0, 6)) for f in np.geomspace(0.1, 3, 12))
     v_w = fan_wind(t, rng)
     u_w = 0.5 * fan_wind(t + 7.0, rng, level=2.0)
+    return rng, dt, t, exc, v_w, u_w
+
+
+def gust_flight(seed, T=140.0, psi=0.0, wind_noise=0.05):
+    rng, dt, t, exc, v_w, u_w = _fan_test_inputs(seed, T)
     wb = np.column_stack([u_w, v_w, np.zeros_like(t)])
     Acl = A - B @ K
     Bcl = np.hstack([B, E])
@@ -270,12 +276,7 @@ def offset_flight(seed, k_offset, tau_offset_s=60.0, T=140.0):
     not describe. The logged wind is the true body wind plus 0.05 m/s of white anemometer noise."""
     from scipy import signal
 
-    rng = np.random.default_rng(seed)
-    dt = 0.01
-    t = np.arange(0, T, dt)
-    exc = sum(0.004 * np.sin(2 * np.pi * f * t + rng.uniform(0, 6)) for f in np.geomspace(0.1, 3, 12))
-    v_w = fan_wind(t, rng)
-    u_w = 0.5 * fan_wind(t + 7.0, rng, level=2.0)
+    rng, dt, t, exc, v_w, u_w = _fan_test_inputs(seed, T)
     offset = k_offset * signal.lsim(([1.0], [tau_offset_s, 1.0]), v_w ** 2, t)[1]
     Bcl = np.hstack([B, E, np.array([[0.0], [1.0], [0.0]])])  # [control, wind (3), offset into p']
     _, _, x = signal.lsim((A - B @ K, Bcl, np.eye(3), np.zeros((3, 5))),
