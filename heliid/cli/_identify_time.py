@@ -135,7 +135,7 @@ def run_time(**opts: Any) -> None:
         ys.append(y)
         k += len(tab)
     t = np.arange(k) * dt
-    window_s = float(opts.get("window_s") or OE_WINDOW_S)
+    window_s = OE_WINDOW_S if opts.get("window_s") is None else float(opts["window_s"])
     if not window_s > 0:
         raise HeliidError(f"output-error window must be positive seconds, got {window_s:g}")
     res = OutputError(st, window_s=window_s).fit(t, np.vstack(us), np.vstack(ys), segments=segs)

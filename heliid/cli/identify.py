@@ -47,6 +47,12 @@ def _fmt(v) -> str:
 @click.option("--w-max", type=float, default=40.0, show_default=True, help="Highest frequency of interest, rad/s.")
 @click.option("--w-min", type=float, default=None, help="Lowest frequency, rad/s (default: from the window rules).")
 @click.option("--no-reduce", is_flag=True, help="Skip the automatic structure reduction.")
+@click.option("--estimator", type=click.Choice(["auto", "H1", "instrument"]), default="auto", show_default=True,
+              help="FRF estimate (--method freq): 'instrument' uses the logged excitation (exc_* channels) and is "
+                   "not biased by the stabilizer feeding back noise; 'auto' takes it wherever every input's "
+                   "excitation is logged, else H1.")
+@click.option("--window", "window_s", type=float, default=None,
+              help="Output-error window, s (--method time; default 2): each window re-estimates its initial state.")
 @click.option("--plots", type=click.Path(file_okay=False), default=None,
               help="Folder for figures (Bode with coherence and fit per pair, parameter table).")
 @click.option("--format", "fig_format", type=click.Choice(["png", "svg"]), default="png", show_default=True)
@@ -56,11 +62,15 @@ def _fmt(v) -> str:
               help="Also write the verification results as JSON (--method verify): TIC, rms error, J_rms and "
                    "residual tests per flight and segment.")
 @user_errors
-def identify(flights, method, structure, out, segments, pairs, free, params_file, w_max, w_min, no_reduce, plots,
-             fig_format, model_path, report_path):
+def identify(flights, method, structure, out, segments, pairs, free, params_file, w_max, w_min, no_reduce, estimator,
+             window_s, plots, fig_format, model_path, report_path):
     """Identify a linear model from sweep flights and write MODEL.json."""
     if report_path is not None and method != "verify":
         raise HeliidError("--report is for --method verify")
+    if estimator != "auto" and method != "freq":
+        raise HeliidError("--estimator is for --method freq")
+    if window_s is not None and method != "time":
+        raise HeliidError("--window is for --method time")
     if method != "freq":
         # `heliid identify --method verify MODEL.json FLIGHT`: a .json file among the positionals is the model
         models = [f for f in flights if str(f).lower().endswith(".json") and os.path.isfile(f)]
@@ -71,7 +81,7 @@ def identify(flights, method, structure, out, segments, pairs, free, params_file
             flights = tuple(f for f in flights if f != model_path)
         kwargs = dict(flights=flights, structure=structure, out=out, segments=segments, pairs=pairs, free=free,
                       params_file=params_file, w_max=w_max, w_min=w_min, no_reduce=no_reduce, plots=plots,
-                      fig_format=fig_format, model_path=model_path, report_path=report_path)
+                      fig_format=fig_format, model_path=model_path, report_path=report_path, window_s=window_s)
         try:
             mod = importlib.import_module("heliid.cli._identify_time")
             fn = getattr(mod, f"run_{method}")
@@ -103,7 +113,7 @@ def identify(flights, method, structure, out, segments, pairs, free, params_file
 
         res = identify_freq(fl, structure, segments=_split(segments), pairs=_split(pairs), free=_split(free),
                             progress=prog, w_max_rad_s=w_max, w_min_rad_s=w_min, reduce=not no_reduce,
-                            params=params)
+                            params=params, estimator=estimator)
     for d in res.records:
         d["flight"] = str(d["flight"])
     res.model.save(out)

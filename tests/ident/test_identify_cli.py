@@ -45,6 +45,7 @@ def test_identify_writes_model_tables_and_figures(flights, tmp_path):
     assert J and all(k in r.output for k in J) and "J_ave" in r.output
     prov = m.extra["provenance"]
     assert prov["flights"] == [str(sweep.resolve())]
+    assert prov["settings"]["frf_estimator"] == "instrument"  # the simulator logs the excitation: auto takes it
     assert [s["axis"] for s in prov["segments"]] == ["lat", "lon", "ped", "col"]
     pngs = sorted(f.name for f in figs.iterdir())
     assert "parameters.png" in pngs
@@ -81,3 +82,20 @@ def test_unknown_structure(flights, tmp_path):
     sweep, _ = flights
     r = CliRunner().invoke(cli, ["identify", str(sweep), "--structure", "paper7", "--out", str(tmp_path / "m.json")])
     _one_line_error(r, "paper7", "paper9", "hover")
+
+
+def test_estimator_option_reaches_the_model(flights, tmp_path):
+    sweep, _ = flights
+    out = tmp_path / "MODEL.json"
+    r = CliRunner().invoke(cli, ["identify", str(sweep), "--estimator", "H1", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert load_model(out).extra["provenance"]["settings"]["frf_estimator"] == "H1"
+
+
+@pytest.mark.parametrize("args, words", [(["--method", "time", "--estimator", "H1"], ["--estimator", "freq"]),
+                                         (["--window", "1.0"], ["--window", "time"])])
+def test_options_of_another_method_are_one_line_errors(flights, tmp_path, args, words):
+    sweep, _ = flights
+    r = CliRunner().invoke(cli, ["identify", str(sweep), *args, "--out", str(tmp_path / "m.json")])
+    _one_line_error(r, *words)
+    assert not (tmp_path / "m.json").exists()

@@ -113,3 +113,18 @@ def test_time_output_error_writes_model(setup):
 
     m = load_model(out)
     assert m.source == "identified" and "L_b" in m.covariance["names"]
+
+
+def test_time_window_option(setup):
+    d = setup
+    out = d / "MODEL_time_w.json"
+    r = CliRunner().invoke(cli, ["identify", str(d / "doublet"), "--method", "time", "--out", str(out),
+                                 "--segments", "1-11", "--window", "1.5"])
+    assert r.exit_code == 0, r.output
+    from heliid.ident.model_file import load_model
+
+    assert load_model(out).extra["fit"]["window_s"] == 1.5
+    r = CliRunner().invoke(cli, ["identify", str(d / "doublet"), "--method", "time", "--out", str(d / "w0.json"),
+                                 "--window", "0"])
+    assert r.exit_code == 2 and "Traceback" not in r.output
+    assert "window must be positive" in r.output and not (d / "w0.json").exists()
