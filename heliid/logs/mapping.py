@@ -9,12 +9,14 @@ A profile is JSON::
 
     SPEC = {"table": "imu", "stream": "sensor_combined.0", "field": "gyro_rad[0]", "scale": 1.0, "offset": 0.0}
          | {"table": "attitude", "stream": "vehicle_attitude.0", "fields": ["q[0]", "q[1]", "q[2]", "q[3]"],
-            "transform": "quat_to_euler", "index": 0, "kwargs": {...}}
+            "transform": "quat_to_euler", "index": 0, "kwargs": {...}, "with_segments": false}
 
 ``stream`` is a stream name, a glob (``sensor_gyro.*``: first match in sorted order), or ``type:MSGTYPE``
 (the first stream whose ``RawLog.meta["stream_types"]`` entry is MSGTYPE). The value is
-``transform(fields) [index] * scale + offset``. Every canonical table comes from one stream (one time
-base): channels of the same ``table`` from another stream go to a table named ``TABLE.STREAM``.
+``transform(fields) [index] * scale + offset``; ``"with_segments": true`` also hands the transform the
+source's own segments (``RawLog.segments``, e.g. SIDS sweeps: ``sid_excitation`` routes SIDD.Targ by them).
+Every canonical table comes from one stream (one time base): channels of the same ``table`` from another
+stream go to a table named ``TABLE.STREAM``.
 
 ``passthrough``: ``"streams"`` keeps every stream as a table under its own name (heliid's own onboard
 logs and MCAP exports are already canonical); ``"canonical"`` splits each stream's columns into the
@@ -82,7 +84,10 @@ def _channel_value(raw: RawLog, stream: str, spec: dict[str, Any], name: str, wh
         fn = TRANSFORMS.get(spec["transform"])
         if fn is None:
             raise HeliidError(f"channel {name!r}: unknown transform {spec['transform']!r}", where)
-        out = fn([df[f] for f in fields], **dict(spec.get("kwargs", {})))
+        kwargs = dict(spec.get("kwargs", {}))
+        if spec.get("with_segments"):  # the source's own segments (e.g. SIDS sweeps), for routing by segment
+            kwargs["segments"] = raw.segments
+        out = fn([df[f] for f in fields], **kwargs)
         if isinstance(out, tuple):
             out = out[int(spec.get("index", 0))]
         values = np.asarray(out)

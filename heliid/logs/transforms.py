@@ -142,6 +142,20 @@ def pwm_to_normalized(arrays, center_us=1500.0, half_range_us=500.0, scale=1.0, 
     return np.where(pwm > 0.0, out, np.nan)
 
 
+def sid_excitation(arrays, segments=(), axis="lat", **_) -> np.ndarray:
+    """ArduPilot SystemID's chirp (SIDD.Targ; arrays = [time s, Targ]) routed to one control axis: Targ inside
+    the SIDS sweep segments of that axis (RawLog.segments, axis from SID_AXIS), 0 elsewhere. Targ is in the
+    swept quantity's units (mixer axes: the normalised mixer input), which the instrument FRF estimate does
+    not need: its scale cancels in H = G_ru^-1 G_ry."""
+    t, targ = _f64(arrays[0]), _f64(arrays[1])
+    out = np.zeros_like(targ)
+    for seg in segments or ():
+        if seg.get("kind") == "sweep" and seg.get("source") == "SIDS" and seg.get("axis") == axis:
+            inside = (t >= float(seg["t_start"])) & (t <= float(seg["t_end"]))
+            out[inside] = targ[inside]
+    return out
+
+
 TRANSFORMS: dict[str, Callable[..., np.ndarray | tuple[np.ndarray, ...]]] = {
     "wrap_pi": wrap_pi,
     "deg_to_rad": deg_to_rad,
@@ -151,4 +165,5 @@ TRANSFORMS: dict[str, Callable[..., np.ndarray | tuple[np.ndarray, ...]]] = {
     "ros_quat_to_euler": ros_quat_to_euler,
     "geodetic_to_ned": geodetic_to_ned,
     "pwm_to_normalized": pwm_to_normalized,
+    "sid_excitation": sid_excitation,
 }

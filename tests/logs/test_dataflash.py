@@ -342,3 +342,30 @@ def test_malicious_tiny_records_do_not_blow_up_memory(tmp_path):
     tracemalloc.stop()
     assert peak < 40 * len(data)  # a few arrays of one entry per record, nothing unbounded
     assert "TINY" in raw.meta["untimed_types"]
+
+
+def test_systemid_chirp_becomes_the_swept_axis_excitation(tmp_path):
+    """SIDD.Targ goes to exc_<axis> of the SIDS sweep's axis (SID_AXIS 10: mixer roll -> lat) inside the sweep,
+    0 elsewhere and on the other axes: the instrument of the FRF estimate (heliid.ident.frf)."""
+    from heliid.logs.mapping import apply_profile, choose_profile
+    from heliid.logs.transforms import sid_excitation
+
+    p = tmp_path / "heli.bin"
+    p.write_bytes(make_dataflash())
+    raw = _read(p)
+    exc = apply_profile(raw, choose_profile(raw))["excitation"]
+    sidd = raw.streams["SIDD"]
+    np.testing.assert_array_equal(exc["time"], sidd["time"])
+    np.testing.assert_array_equal(exc["exc_lat"], sidd["Targ"].to_numpy(np.float64))
+    assert np.any(exc["exc_lat"] != 0)
+    for ax in ("lon", "ped", "col"):
+        assert np.all(exc[f"exc_{ax}"] == 0.0)
+    # outside every sweep of the axis: 0 (a second sweep on another axis routes there)
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    targ = np.array([1.0, 2.0, 3.0, 4.0])
+    segs = [{"kind": "sweep", "source": "SIDS", "axis": "lat", "t_start": 0.5, "t_end": 1.5},
+            {"kind": "sweep", "source": "SIDS", "axis": "col", "t_start": 2.5, "t_end": 3.5},
+            {"kind": "flight_mode", "t_start": 0.0, "t_end": 3.0}]
+    np.testing.assert_array_equal(sid_excitation([t, targ], segments=segs, axis="lat"), [0, 2, 0, 0])
+    np.testing.assert_array_equal(sid_excitation([t, targ], segments=segs, axis="col"), [0, 0, 0, 4])
+    np.testing.assert_array_equal(sid_excitation([t, targ], segments=[], axis="lat"), [0, 0, 0, 0])
