@@ -24,6 +24,7 @@ import time
 
 import numpy as np
 
+from heliid.cli._identify_time import OE_WINDOW_S
 from heliid.ident.greybox import GreyBox
 from heliid.ident.ground_effect import fit_ground_effect
 from heliid.ident.gust import (
@@ -285,7 +286,7 @@ def bench_greybox_calibration(n: int = 6) -> None:
               + f"; cases with |error|/CR > 2: {int((np.abs(zz) > 2).sum())} of {zz.size}")
 
 
-def _identify_9state(lin9, tp, ms, servos: bool, delay_grid=(0.0, 0.02, 0.04)):
+def _identify_9state(lin9, tp, ms, servos: bool, delay_grid=(0.0, 0.02, 0.04), window_s: float = OE_WINDOW_S):
     """The 9-state model by output error on the multisine flight ``ms``, started from the physical values.
 
     servos: simulate the structure's known series servos (lat, lon, col), as the frequency-domain fit does
@@ -305,7 +306,7 @@ def _identify_9state(lin9, tp, ms, servos: bool, delay_grid=(0.0, 0.02, 0.04)):
         st = st.with_free([q.name for q in st.params if q.free and q.delay_of is None])  # delays held
         u0 = np.array([tp.to_dict()["u"][i] for i in st.inputs])
         t0 = time.perf_counter()
-        oe = OutputError(st, window_s=5.0).fit(np.asarray(tab["time"]), np.asarray(tab[list(st.inputs)]) - u0,
+        oe = OutputError(st, window_s=window_s).fit(np.asarray(tab["time"]), np.asarray(tab[list(st.inputs)]) - u0,
                                               np.asarray(tab[list(st.outputs)]))
         crit = float(np.sum(np.log(oe.R)))
         if best is None or crit < best[0]:
@@ -326,15 +327,16 @@ def bench_verify(lin9, tp, n_sequences: int = 8) -> None:
     ms = simulate(P, manoeuvres.multisine("all", duration_s=60.0, height_m=5.0),
                   wind=wind.dryden(w20_m_s=LIGHT_W20, height_m=5.0, duration_s=60.0, seed=21), seed=21).to_flight()
     ident, oe, tau, t_oe, sd = _identify_9state(lin9, tp, ms, servos=True)
-    ident0, oe0, _, _, _ = _identify_9state(lin9, tp, ms, servos=False)  # the former bench, same run
+    ident0, oe0, _, _, _ = _identify_9state(lin9, tp, ms, servos=False, window_s=5.0)  # the former bench, same run
     phys = lin9.to_model()
     phys_s = lin9.to_model()
     phys_s.extra["structure_definition"] = sd  # the true linearization with the same known servos
     outs = list(ident.outputs)
     fmt = lambda v: " ".join(f"{o} {v.tic[o]:.3f}" for o in v.outputs)  # noqa: E731
     print(f"\n[3] verification on flights not used for identification (light Dryden, unmeasured); 9-state model by "
-          f"output error on a 60 s multisine with the known series servos, delays {1000 * tau:.0f} ms (ML over "
-          f"0/20/40 ms) ({oe.iterations} iterations, {t_oe:.1f} s)")
+          f"output error on a 60 s multisine with the known series servos in {OE_WINDOW_S:g} s windows (as "
+          f"`identify --method time`), delays {1000 * tau:.0f} ms (ML over 0/20/40 ms) ({oe.iterations} iterations, "
+          f"{t_oe:.1f} s); the former bench: no servos, 20 ms, 5 s windows")
     print("    identified vs physical (B_lat, A_lon are k_lat, k_lon over tau_mr): "
           + ", ".join(f"{n} {v:.4g} ({v0:.4g})" for n, v, v0 in zip(oe.names, oe.theta,
                                                                    get_structure("paper9", params=P,
