@@ -362,7 +362,7 @@ def prefilter(tables: Sequence[pd.DataFrame], columns: Sequence[str], band_hz, o
 
     band = _band(band_hz)
     if band is None:
-        return [df for df in tables]
+        return list(tables)
     lo, hi = band
     out = []
     for i, df in enumerate(tables):
