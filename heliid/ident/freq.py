@@ -42,6 +42,12 @@ DEFAULT_FIT_OUTPUTS = {"paper9": ["p", "q", "r"], "hover": ["p", "q", "r", "ax",
 #: mostly the stabilizer's reaction to noise and turbulence, and the closed-loop H1 estimate is biased
 #: toward the inverse controller while its coherence stays high (docs/identification-freq.md)
 SWEEP_FLOOR_FACTOR = 2.0
+#: seconds of the flight kept after each sweep's end (up to the start of the next sweep): a record must end
+#: in trim (CIFER practice), because the response to the sweep's last, fastest cycles comes after the input
+#: stops and the last windows must see it; cut at the marker's end, a 6 Hz sweep's p/delta_lat FRF had up
+#: to 13 deg of false phase lead at 25-34 rad/s, 8.5 with a 1 s tail, 2.2 with 2 s, 1.9 with 4 s (noise-free
+#: simulator flight, tests/ident/test_sweep_records.py)
+SWEEP_TAIL_S = 2.0
 INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
 #: the excitation channel (logs_schema/channels.json, table ``excitation``) of each actuator input: the
 #: instrument of the joint input-output FRF estimate (heliid.ident.frf, ``instruments=``)
@@ -136,8 +142,11 @@ def _latency_compensated(flight):
 
 
 def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[str] = INPUTS,
-                  compensate_latency: bool = True):
-    """(records, descriptions): the uniform table cut to each chosen sweep segment.
+                  compensate_latency: bool = True, tail_s: float = SWEEP_TAIL_S):
+    """(records, descriptions): the uniform table cut to each chosen sweep segment and its tail.
+
+    tail_s : seconds kept after each segment's end, stopping at the start of the flight's next sweep
+        segment (``SWEEP_TAIL_S``: the record ends in trim, with the response to the last cycles).
 
     compensate_latency : shift GPS-derived and attitude channels earlier by the sensor latencies recorded
         in the flight's metadata (simulator flights and importers that know them), so every output of a
@@ -177,6 +186,9 @@ def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[st
         names = ", ".join(src for src, _ in fl)
         raise IdentificationError(f"{names}: no sweep segments (no sweep markers in the log and none detected on "
                                   "the actuator channels)")
+    if not (tail_s >= 0 and math.isfinite(tail_s)):
+        raise IdentificationError(f"tail_s must be a finite number of seconds >= 0, got {tail_s}")
+    starts = {k: sorted(float(s["t_start"]) for kk, s in found if kk == k) for k in range(len(fl))}
     records, desc = [], []
     tables: dict[int, tuple] = {}
     for k, seg in chosen:
@@ -185,10 +197,12 @@ def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[st
             tables[k] = _latency_compensated(f) if compensate_latency else (f.uniform, {"gps_s": 0.0,
                                                                                         "attitude_s": 0.0})
         df, lat = tables[k]
-        cut = df[(df["time"] >= seg["t_start"]) & (df["time"] <= seg["t_end"])]
+        t_end = float(seg["t_end"])
+        t_rec = min([t_end + tail_s] + [t for t in starts[k] if t_end - 1e-9 <= t < t_end + tail_s])
+        cut = df[(df["time"] >= seg["t_start"]) & (df["time"] <= t_rec)]
         records.append(cut)
         d = {"flight": src, "flight_index": k, "axis": seg.get("axis"), "t_start": float(seg["t_start"]),
-             "t_end": float(seg["t_end"]), "detected": bool(seg.get("detected", False)),
+             "t_end": t_end, "record_end": t_rec, "detected": bool(seg.get("detected", False)),
              "latency_compensated_s": lat}
         if seg.get("f_min_hz") is not None:
             d["f_min_hz"] = float(seg["f_min_hz"])

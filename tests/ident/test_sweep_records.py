@@ -1,0 +1,78 @@
+"""Sweep records end in trim: the response to a sweep's last, fastest cycles is kept (freq.SWEEP_TAIL_S).
+
+Oracle: the full linearization of the simulated helicopter (``heliid.model.linearize``) times the half-sample
+delay of the 200 Hz zero-order hold on the commands, against the FRF of a noise-free, still-air simulated
+sweep flight (tests/model/test_simulator_vs_linearization.py checks that this product is the simulator's
+small-signal response to 0.02 dB).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from heliid.errors import IdentificationError
+
+INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
+
+
+@pytest.fixture(scope="module")
+def quiet_sweep_flight():
+    from heliid.model import HelicopterParams, linearize, trim
+    from heliid.sim import simulate
+    from heliid.sim.manoeuvres import tischler_sweep
+    from heliid.sim.sensors import SensorConfig
+    from heliid.sim.stabilizer import BaselineStabilizer
+
+    params = HelicopterParams.paper()
+    man = tischler_sweep(axis="lat", f_min_hz=0.2, f_max_hz=6.0, duration_s=60.0)
+    res = simulate(params, man, seed=1, dt=1e-3, sensors=SensorConfig(noise=False),
+                   controller=BaselineStabilizer(params, navigation_filter=True))
+    assert not res.failed
+    return res.to_flight(), linearize(params, trim(params, height=5.0))
+
+
+def _phase_error_deg(flight, lin, tail_s, band):
+    from heliid.ident.freq import sweep_records
+    from heliid.ident.frf import compute_frfs
+
+    recs, desc = sweep_records([flight], tail_s=tail_s)
+    frf = compute_frfs(recs, ["delta_lat"], ["p"], w_max_rad_s=40.0)
+    w = frf.freq_rad_s
+    A, B = lin.A, lin.B
+    k_p, k_lat = lin.states.index("p"), lin.inputs.index("delta_lat")
+    x = np.linalg.solve(1j * w[:, None, None] * np.eye(A.shape[0])[None] - A[None],
+                        np.broadcast_to(B[:, [k_lat]], (len(w), A.shape[0], 1)).astype(complex))
+    truth = x[:, k_p, 0] * np.exp(-0.5j * w / 200.0)  # zero-order hold of the 200 Hz controller
+    m = (w >= band[0]) & (w <= band[1])
+    return float(np.max(np.abs(np.degrees(np.angle(frf.response[m, 0, 0] / truth[m]))))), desc[0]
+
+
+def test_sweep_record_keeps_the_response_tail(quiet_sweep_flight):
+    flight, lin = quiet_sweep_flight
+    with_tail, d = _phase_error_deg(flight, lin, 2.0, (25.0, 34.0))
+    cut, d0 = _phase_error_deg(flight, lin, 0.0, (25.0, 34.0))
+    assert d["record_end"] == pytest.approx(d["t_end"] + 2.0) and d0["record_end"] == d0["t_end"]
+    assert cut > 5.0, cut  # cut at the marker's end: false phase lead near the top of the sweep
+    assert with_tail < 3.0, with_tail
+    low, _ = _phase_error_deg(flight, lin, 2.0, (3.0, 15.0))
+    assert low < 0.5, low
+
+
+def test_sweep_record_tail_stops_at_the_next_sweep():
+    import pandas as pd
+
+    from heliid.ident.freq import sweep_records
+    from heliid.logs.flight import Flight
+
+    t = np.arange(0, 40, 0.01)
+    cols = {"time": t, **{u: np.sin(t) for u in INPUTS}, "p": np.cos(t)}
+    segs = [{"kind": "sweep", "axis": "lat", "t_start": 1.0, "t_end": 10.0},
+            {"kind": "sweep", "axis": "lon", "t_start": 11.0, "t_end": 20.0},
+            {"kind": "sweep", "axis": "ped", "t_start": 20.0, "t_end": 39.0}]
+    fl = Flight({"uniform": pd.DataFrame(cols)}, {}, segs)
+    recs, desc = sweep_records([fl])
+    assert [d["record_end"] for d in desc] == [11.0, 20.0, 41.0]
+    assert recs[2]["time"].iloc[-1] == pytest.approx(39.99)  # the flight's end
+    with pytest.raises(IdentificationError, match="tail_s"):
+        sweep_records([fl], tail_s=-1.0)
