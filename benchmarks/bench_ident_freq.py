@@ -185,16 +185,12 @@ def accuracy():
     return out
 
 
-SCATTER_FREE = {"paper9": ["L_b", "M_a", "inv_tau", "B_lat", "A_lon", "N_r", "N_servo",
-                           "tau_lat", "tau_lon", "tau_ped"],
-                "hover": ["X_a", "Y_b", "Z_w", "Z_col", "L_b", "M_a", "inv_tau", "B_lat", "A_lon", "N_col", "N_servo",
-                          "N_r", "tau_lat", "tau_lon", "tau_ped", "tau_col"]}
-
-
 def scatter(n_rep: int):
-    """Bias and scatter against the CR bound: the same free set identified on n_rep independent flight pairs
-    (new turbulence and noise seeds). std/CR ~ 1 says the bound has the right scale; a bias of many stds
-    says the misses of '2 CR' are systematic (structure, closed-loop data), not a wrong bound."""
+    """Bias and scatter against the CR bound of the pipeline itself: ``identify_freq`` exactly as in the
+    accuracy run (perturbed prior, defaults, structure reduction) on n_rep independent flight pairs (new
+    turbulence and noise seeds). Per parameter, over the flights where it stayed free: bias, std, mean CR,
+    std/CR (~1: the bound has the right scale) and the share with the truth within 2 CR (the target (b)
+    figure per parameter); a bias of many stds says the misses are systematic, not a wrong bound."""
     from heliid.ident.structures import get_structure
     from heliid.model import HelicopterParams, linearize, trim
     from heliid.sim import simulate
@@ -214,27 +210,32 @@ def scatter(n_rep: int):
             wind = W.dryden(w20_m_s=1.5, height_m=5.0, duration_s=man.duration_s + 1.0, seed=seed)
             fl.append(simulate(params, man, wind=wind, seed=seed, dt=1e-3).to_flight())
         pairs.append(fl)
-    for name, free in SCATTER_FREE.items():
+    for name in ("paper9", "hover"):
         truth = {q.name: q.value for q in get_structure(name, linear=lin, params=params).params}
-        vals, crs, Js = [], [], []
+        rows: dict[str, list[tuple[float, float]]] = {}
+        Js, shares = [], []
         for fl in pairs:
-            res = identify_freq(fl, get_structure(name, linear=prior_lin, params=prior), free=free, reduce=False,
-                                params=prior)
-            vals.append(res.stats.values)
-            crs.append(res.stats.cr)
+            res = identify_freq(fl, name, params=prior, linear=prior_lin)
             Js.append(res.fit.J_ave)
-        names = res.stats.names
-        v, c = np.array(vals), np.array(crs)
-        print(f"-- scatter {name}: {n_rep} independent flight pairs, J_ave {min(Js):.1f}-{max(Js):.1f}")
-        print("  parameter     truth      mean   bias %   std %  mean CR %  std/CR  bias/std  in 2 CR")
-        for k, n in enumerate(names):
-            if n.startswith("tau_"):
-                continue
+            n_in, n_all = 0, 0
+            for r in res.model.parameters:
+                if r["free"] and not r["name"].startswith("tau_"):
+                    rows.setdefault(r["name"], []).append((r["value"], r["cr"]))
+                    n_all += 1
+                    n_in += abs(r["value"] - truth[r["name"]]) <= 2 * r["cr"]
+            shares.append(100.0 * n_in / max(n_all, 1))
+        print(f"-- scatter {name}: the pipeline on {n_rep} independent flight pairs, "
+              f"J_ave {min(Js):.1f}-{max(Js):.1f}; target (b) share per flight pair: "
+              + ", ".join(f"{x:.0f} %" for x in shares)
+              + f" (mean {np.mean(shares):.0f} %)")
+        print("  parameter     truth      mean   bias %   std %  mean CR %  std/CR  bias/std  in 2 CR  free in")
+        for n, vc in rows.items():
+            v, c = np.array(vc).T
             t = truth[n]
-            sd = v[:, k].std(ddof=1)
-            print(f"  {n:9s} {t:9.4g} {v[:, k].mean():9.4g} {100 * (v[:, k].mean() - t) / abs(t):8.2f} "
-                  f"{100 * sd / abs(t):7.2f} {100 * c[:, k].mean() / abs(t):10.2f} {sd / c[:, k].mean():7.2f} "
-                  f"{abs(v[:, k].mean() - t) / sd:9.1f} {np.mean(np.abs(v[:, k] - t) <= 2 * c[:, k]):8.2f}")
+            sd = v.std(ddof=1) if len(v) > 1 else float("nan")
+            print(f"  {n:9s} {t:9.4g} {v.mean():9.4g} {100 * (v.mean() - t) / abs(t):8.2f} "
+                  f"{100 * sd / abs(t):7.2f} {100 * c.mean() / abs(t):10.2f} {sd / c.mean():7.2f} "
+                  f"{abs(v.mean() - t) / sd:9.1f} {np.mean(np.abs(v - t) <= 2 * c):8.2f}  {len(v)}/{n_rep}")
 
 
 def _speed_data(minutes=20.0, fs=200.0, seed=0):
@@ -326,14 +327,18 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="frequency-domain identification benchmark (issue 4)")
     ap.add_argument("--scatter", type=int, default=0, metavar="N",
                     help="also identify N independent flight pairs: bias and scatter vs the CR bound")
+    ap.add_argument("--only", choices=["speed", "accuracy", "scatter"], default=None,
+                    help="run one part only (scatter needs --scatter N)")
     args = ap.parse_args()
-    print("command: python benchmarks/bench_ident_freq.py" + (f" --scatter {args.scatter}" if args.scatter else ""),
-          flush=True)
-    speed()
-    try:
-        accuracy()
-    except Exception as exc:  # noqa: BLE001
-        print(f"accuracy benchmark on the simulator failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-        raise
-    if args.scatter:
+    print("command: python benchmarks/bench_ident_freq.py" + (f" --scatter {args.scatter}" if args.scatter else "")
+          + (f" --only {args.only}" if args.only else ""), flush=True)
+    if args.only in (None, "speed"):
+        speed()
+    if args.only in (None, "accuracy"):
+        try:
+            accuracy()
+        except Exception as exc:  # noqa: BLE001
+            print(f"accuracy benchmark on the simulator failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+            raise
+    if args.scatter and args.only in (None, "scatter"):
         scatter(args.scatter)
