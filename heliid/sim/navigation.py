@@ -1,11 +1,12 @@
 """Onboard navigation: the GPS/accelerometer position-velocity filter of small autopilots (one home).
 
-Flown by the simulator's :class:`~heliid.sim.stabilizer.BaselineStabilizer` and by heliid's own flight
+Flown by the simulator's :class:`~heliid.sim.stabilizer.BaselineStabilizer` (by default) and by heliid's own flight
 controllers (:mod:`heliid.control.flight`): the paper's "GPS fused with integrated velocity". Per NED axis,
 position and velocity are predicted every controller step with the accelerometers rotated to NED
 (R_nb f_b + g e_d, eq. 2) and corrected on each new GPS sample with the steady-state Kalman gain of
 :func:`navigation_gain`. Fed back raw instead, 10 Hz GPS noise and its sample-and-hold drive a height loop
-into a heave shake (the baseline stabilizer did: az 3.4 m/s^2 rms in still air with the default sensors).
+into a heave shake (the baseline stabilizer did until it flew this filter by default: az 3.4 m/s^2 rms in
+still air with the default sensors; ``BaselineStabilizer(navigation_filter=False)`` still does).
 """
 
 from __future__ import annotations

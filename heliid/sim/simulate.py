@@ -140,10 +140,11 @@ def simulate(params=None, manoeuvre: Manoeuvre | str = "hover", wind: WindField 
 
     params : HelicopterParams (default: the paper's). manoeuvre : a Manoeuvre or a registered name.
     wind : a WindField (None = still air). controller : a Controller (None = BaselineStabilizer designed
-    at the manoeuvre's hover point). duration_s : default the manoeuvre's. seed : noise seed (the same
-    seed gives the same flight bit for bit). initial : None (trim at the reference's start, or resting
-    on the skids for a ground start), a TrimPoint, or a 23-state array. A failure (NaN, divergence,
-    attitude limit, hard ground impact) ends the flight and is reported in ``SimResult.failure``.
+    at the manoeuvre's hover point, flying its navigation filter). duration_s : default the manoeuvre's.
+    seed : noise seed (the same seed gives the same flight bit for bit). initial : None (trim at the
+    reference's start, or resting on the skids for a ground start), a TrimPoint, or a 23-state array. A
+    failure (NaN, divergence, attitude limit, hard ground impact) ends the flight and is reported in
+    ``SimResult.failure``.
     The controller's ``initial_state`` receives the hover trim at the manoeuvre's hover point (None only
     when no trim exists and both ``controller`` and ``initial`` were given).
     """

@@ -3,11 +3,11 @@
 Design (all in :meth:`BaselineStabilizer.__init__`, from :func:`heliid.model.linearize` at the hover trim):
 
 - The 23-state linear model is split into the measured states x_m = [pos_n, pos_e, pos_d, u, v, w,
-  phi, theta, psi, p, q, r] (reconstructed from the sensors: NED position and velocity from the GPS, or
-  with ``navigation_filter=True`` from the onboard navigation filter of :mod:`heliid.sim.navigation` (GPS
-  fused with the accelerometers); the velocity rotated into body axes with the measured attitude; attitude;
-  gyro) and the unmeasured ones x_u (flapping a_s, b_s,
-  the gyro integrator yaw_int, the servo positions and rates).
+  phi, theta, psi, p, q, r] (reconstructed from the sensors: NED position and velocity from the onboard
+  navigation filter of :mod:`heliid.sim.navigation` (GPS fused with the accelerometers; the default), or
+  with ``navigation_filter=False`` from the raw GPS; the velocity rotated into body axes with the measured
+  attitude; attitude; gyro) and the unmeasured ones x_u (flapping a_s, b_s, the gyro integrator yaw_int,
+  the servo positions and rates).
 - x_u is reproduced inside the controller by the model's own sub-block, x_u' = A_uu x_u + A_um x_m +
   B_u du, discretized exactly (ZOH) at the controller rate: a reduced-order open-loop observer, stable
   because those modes are (the gyro integrator copy gets a 20 s leak so gyro bias cannot make it drift).
@@ -15,10 +15,10 @@ Design (all in :meth:`BaselineStabilizer.__init__`, from :func:`heliid.model.lin
 - Continuous LQR (Bryson weights, below) on the augmented 27-state model: du = -K [dx; z].
 - Position and velocity errors are rotated into the current heading frame, so the gain designed at
   psi = 0 holds at any heading (hover dynamics do not depend on heading).
-- Known defect of the default (raw GPS): the height loop turns the 10 Hz GPS noise and its sample-and-hold
-  into a 1.6 Hz heave shake, az 3.35 m/s^2 and w 0.30 m/s rms in still air with the default sensors
-  (0.52 and 0.056 with ``navigation_filter=True``). Five identification tests pass only on the shaking
-  flights (docs/simulator.md), so the default flips once they are redesigned.
+- History: until 2026-12-12 the default fed the raw 10 Hz GPS back (``navigation_filter=False``, still
+  available). Its height loop turned the GPS noise and sample-and-hold into a 1.6 Hz heave shake, az 3.35
+  m/s^2 and w 0.30 m/s rms in a still-air 5 m hover (0.52 and 0.056 on the filter), which biased every
+  simulated identification flight (docs/simulator.md).
 - The manoeuvre's excitation is added by the simulator after this controller, so it is not fought by
   the servo-state feedback; the stabilizer only sees its effect on the measured motion.
 """
@@ -85,7 +85,7 @@ def lqr_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - compiled
         nv = S_NAV
         en, ee, ed = state[nv] - ref[0], state[nv + 1] - ref[1], state[nv + 2] - ref[2]
         dvn, dve, dvd = state[nv + 3] - ref[3], state[nv + 4] - ref[4], state[nv + 5] - ref[5]
-    else:  # raw GPS (the default until the identification tests are redesigned: module docstring)
+    else:  # raw GPS (navigation_filter=False; the default until 2026-12-12: module docstring)
         en, ee, ed = meas[0] - ref[0], meas[1] - ref[1], meas[2] - ref[2]
         dvn, dve, dvd = meas[3] - ref[3], meas[4] - ref[4], meas[5] - ref[5]
     phi, th = meas[6], meas[7]
@@ -156,8 +156,8 @@ class BaselineStabilizer(Controller):
     state_size, integral_size, input_size : Bryson weights (see module constants).
     ground_collective_drop : collective reduction (rad of servo input) eased in with a 1 s time constant
         while the reference is on the ground (take-off wait, after landing).
-    navigation_filter : fly on the navigation filter (True) or feed the raw GPS back (False, the default
-        for now: module docstring, "Known defect").
+    navigation_filter : fly on the navigation filter (True, the default) or feed the raw GPS back (False:
+        the former default, whose height loop shakes at 1.6 Hz on the GPS noise; module docstring, "History").
     navigation : design figures of the navigation filter (keys of ``heliid.sim.navigation.DEFAULT_NAVIGATION``).
     """
 
@@ -165,7 +165,7 @@ class BaselineStabilizer(Controller):
 
     def __init__(self, params, trim_point=None, rate_hz: float = 200.0, state_size: dict | None = None,
                  integral_size=DEFAULT_INTEGRAL_SIZE, input_size=DEFAULT_INPUT_SIZE,
-                 ground_collective_drop: float = 0.01, navigation_filter: bool = False,
+                 ground_collective_drop: float = 0.01, navigation_filter: bool = True,
                  navigation: dict | None = None):
         from heliid.model import STATE_NAMES, trim
         from heliid.model.linearize import linearize

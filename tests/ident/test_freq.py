@@ -1,5 +1,5 @@
-"""identify_freq end to end on a short simulated sweep flight (known truth from linearize()), and the
-MODEL.json it writes: round trip through load_model, control.StateSpace, covariance sampling."""
+"""identify_freq end to end on a simulated sweep flight (known truth from linearize()), and the MODEL.json it
+writes: round trip through load_model, control.StateSpace, covariance sampling."""
 
 import numpy as np
 import pytest
@@ -10,8 +10,12 @@ from heliid.ident.structures import paper9
 ROTOR = ("L_b", "M_a", "inv_tau", "B_lat", "A_lon")
 
 
-def sweep_flight(seed=1, per_axis_s=30.0):
-    """About 2 minutes: Tischler sweeps 0.2-5 Hz on all four axes, stabilizer on, default sensor noise."""
+def sweep_flight(seed=1, per_axis_s=60.0):
+    """About 4 minutes: Tischler sweeps 0.2-5 Hz on all four axes, stabilizer on, default sensor noise.
+
+    60 s per axis: a 0.2 Hz sweep needs records of several of its 5 s periods (Tischler's 60-90 s). The
+    30 s sweeps flown before drew much of their low-frequency information from the stabilizer's GPS-noise
+    heave shake; on the quiet (navigation filter) stabilizer they left inv_tau 11 % off."""
     from heliid.model import HelicopterParams
     from heliid.sim import simulate
     from heliid.sim.manoeuvres import tischler_sweep
@@ -69,8 +73,8 @@ def test_rotor_parameters_recovered(identified):
     _, _, truth, res = identified
     rows = {r["name"]: r for r in res.model.parameters}
     # within 10 % of the full linearization's entries. Not within a few CR bounds: paper9 has no u, v, and
-    # the missing translational coupling biases inv_tau and the control powers by 3-7 % on this short flight
-    # while their CR bounds are 1-2 % (docs/identification-freq.md, benchmark)
+    # the missing translational coupling biases inv_tau by ~3 % and the others by up to ~1.5 % on this flight
+    # (seeds 1-5) while their CR bounds are 0.5-0.7 % (docs/identification-freq.md, benchmark)
     for name in ROTOR:
         r = rows[name]
         assert r["free"], name
@@ -128,21 +132,19 @@ def test_model_json_round_trip_and_sampling(identified, tmp_path):
     names = m.covariance["names"]
     cov = np.asarray(m.covariance["matrix"])
     draws = m.sample(4000, rng=7)
-    vals = {p["name"]: p["value"] for p in m.parameters}
-    # one entry per parameter (the first in parameter_map) recovers the parameter draw
-    first = {}
+    # every entry a free parameter occupies moves by sum_k scale_k (theta_k - value_k) (parameters may share
+    # an entry, e.g. N_r and the residualized tail servo's N_servo both sit in r/r): the drawn entries have
+    # mean = the model's entry and covariance S cov S^T, S the entries' scales
+    entries = sorted({(e["matrix"], e["row"], e["col"]) for e in m.parameter_map if e["parameter"] in names})
+    S = np.zeros((len(entries), len(names)))
     for e in m.parameter_map:
-        first.setdefault(e["parameter"], e)
-    got = np.array([[getattr(d, first[n]["matrix"])[first[n]["row"], first[n]["col"]] for n in names
-                     if n in first] for d in draws])
-    keep = [k for k, n in enumerate(names) if n in first]
-    base = np.array([getattr(m, first[names[k]]["matrix"])[first[names[k]]["row"], first[names[k]]["col"]]
-                     for k in keep])
-    scale = np.array([first[names[k]]["scale"] for k in keep])
-    theta = (got - base) / scale + np.array([vals[names[k]] for k in keep])
-    sd = np.sqrt(np.diag(cov)[keep])
-    assert np.all(np.abs(theta.mean(axis=0) - np.array([vals[names[k]] for k in keep])) < 4 * sd / np.sqrt(4000))
-    np.testing.assert_allclose(theta.std(axis=0), sd, rtol=0.06)
+        if e["parameter"] in names:
+            S[entries.index((e["matrix"], e["row"], e["col"])), names.index(e["parameter"])] += e.get("scale", 1.0)
+    got = np.array([[getattr(d, mat)[r, c] for mat, r, c in entries] for d in draws])
+    base = np.array([getattr(m, mat)[r, c] for mat, r, c in entries])
+    sd = np.sqrt(np.diag(S @ cov @ S.T))
+    assert np.all(np.abs(got.mean(axis=0) - base) < 4 * sd / np.sqrt(4000))
+    np.testing.assert_allclose(got.std(axis=0), sd, rtol=0.06)
     # entries no free parameter occupies do not move
     moving = np.zeros(m.A.shape, bool)
     for e in m.parameter_map:

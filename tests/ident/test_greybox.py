@@ -8,11 +8,16 @@ from heliid.ident.greybox import GreyBox, PlaybackController
 from heliid.model import HelicopterParams
 from heliid.sim import OpenLoop, manoeuvres, simulate
 
+#: the multisine's four whole 10 s periods (2 s lead). Two periods (25 s flight) were enough only while the
+#: raw-GPS stabilizer shook the hover; on the quiet default they left k_beta 0.3 % = 5.3 CR off, four
+#: periods put seeds 1-6 within 3 CR (max |err|/CR 2.97, 1.23, 1.17, 1.79, 0.73, 1.39)
+FIT_SEGMENT = (2.0, 42.0)
+
 
 @pytest.fixture(scope="module")
 def flight():
     p = HelicopterParams.paper()
-    r = simulate(p, manoeuvres.multisine("all", duration_s=25.0, period_s=10.0, height_m=5.0), seed=3)
+    r = simulate(p, manoeuvres.multisine("all", duration_s=45.0, period_s=10.0, height_m=5.0), seed=3)
     assert r.failure is None
     return p, r.to_flight()
 
@@ -30,7 +35,7 @@ def test_greybox_recovers_rotor_parameters_within_3cr(flight):
     names = ["k_beta", "k_lat", "k_lon"]
     p0 = p.replace(k_beta=p.k_beta * 1.2, k_lat=p.k_lat * 1.1, k_lon=p.k_lon * 0.9)
     res = GreyBox(p0, names=names, outputs=("phi", "theta", "p", "q", "r"), max_iter=8).fit(
-        [f], segments=[[(2.0, 22.0)]])
+        [f], segments=[[FIT_SEGMENT]])
     truth = np.array([getattr(p, n) for n in names])
     assert res.converged
     assert np.all(np.abs(res.values - truth) < 0.05 * truth), res.values
@@ -109,7 +114,7 @@ def test_greybox_covariances_and_bad_cr_method(flight):
     with pytest.raises(IdentificationError, match="cr_method"):
         GreyBox(p, cr_method="bootstrap")
     res = GreyBox(p.replace(k_beta=p.k_beta * 1.1), names=["k_beta"], outputs=("phi", "theta", "p", "q"),
-                  max_iter=4).fit([f], segments=[[(2.0, 22.0)]])
+                  max_iter=4).fit([f], segments=[[FIT_SEGMENT]])
     assert res.cr_method == "window" and set(res.covariances) == {"fisher", "morelli", "window"}
     np.testing.assert_allclose(res.cr, res.cr_by("window"))
     # residuals of a window-wise simulation are coloured: both corrections widen the plain Fisher bound

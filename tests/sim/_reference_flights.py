@@ -3,6 +3,8 @@ work leaves the simulator's outputs unchanged (test_reference_flights.py).
 
 The stored file was generated with ``python tests/sim/_reference_flights.py`` at commit bff8c41, before the
 batch-speed changes of issue 2; regenerate it only for a deliberate change of the model or the loop.
+The flights were flown by the then default controller, the baseline stabilizer on raw GPS: since the default
+flies the navigation filter (2026-12-12), the cases give that controller explicitly (:func:`raw_gps_stabilizer`).
 """
 
 from __future__ import annotations
@@ -16,8 +18,29 @@ DATA = Path(__file__).parent / "data" / "reference_flights.npz"
 TABLES = ("imu", "attitude", "gps", "velocity", "actuators", "truth", "controller", "wind")
 
 
+def raw_gps_stabilizer(params, manoeuvre, wind=None):
+    """The stabilizer simulate() built by default when the file was stored: designed at the manoeuvre's hover
+    point (its highest reference point, the first wind sample) as ``heliid.sim.simulate._prepare`` does, on
+    raw GPS."""
+    from heliid.model import trim
+    from heliid.sim import BaselineStabilizer
+
+    ref = manoeuvre.reference
+    height = float(-ref[int(np.argmin(ref[:, 2])), 2])
+    wind0 = wind.values[0] if wind is not None else np.zeros(3)
+    return BaselineStabilizer(params, trim(params, height=height, psi=0.0, wind_ned=tuple(wind0)),
+                              navigation_filter=False)
+
+
 def cases():
     """(name, single-flight kwargs) of the reference flights; the batch case flies all of them in one call."""
+    out = []
+    for name, kw in _cases():
+        out.append((name, {**kw, "controller": raw_gps_stabilizer(kw["params"], kw["manoeuvre"], kw.get("wind"))}))
+    return out
+
+
+def _cases():
     from heliid.model import HelicopterParams
     from heliid.sim import manoeuvres, wind
 

@@ -1,5 +1,5 @@
 """The onboard navigation filter (heliid.sim.navigation: GPS + accelerometers, per NED axis), flown by
-heliid's flight controllers and by the baseline stabilizer with ``navigation_filter=True``.
+heliid's flight controllers and, by default, by the baseline stabilizer (``navigation_filter=False``: raw GPS).
 
 Oracles: the Kalman gain against the Riccati recursion iterated to convergence; closed-form trajectories fed
 to the stabilizer's compiled step; the still-air hover, where GPS noise fed back raw used to shake the
@@ -88,6 +88,13 @@ def test_filter_error_matches_its_closed_form_covariance_under_gps_noise():
     np.testing.assert_allclose([np.std(err_p), np.std(err_v)], np.sqrt(np.diag(sigma)), rtol=0.1)
     # ... and the filter does average: both below the GPS's own noise
     assert np.all(np.sqrt(np.diag(sigma)) < 0.05)
+
+
+def test_the_default_stabilizer_flies_the_filter():
+    assert BaselineStabilizer(PAPER).navigation_filter
+    assert not BaselineStabilizer(PAPER, navigation_filter=False).navigation_filter
+    r = simulate(PAPER, manoeuvres.hover(1.0), seed=0)  # simulate's default controller
+    assert r.meta["controller"]["navigation"]["filter"] is True
 
 
 def test_still_air_hover_does_not_shake_on_gps_noise():
