@@ -76,7 +76,7 @@ from heliid.ident.verify import VerificationResult, flight_table, series_actuato
 __all__ = ["WIND_BODY", "NoWindMeasurementError", "require_wind", "body_wind", "physical_e", "GustFit", "GustResult",
            "fit_e_time", "fit_e_frequency", "default_free", "identify_gust", "relative_frobenius",
            "wind_excitation", "NOT_EXCITED", "remove_controls", "WIND_MEASURED",
-           "actuator_response", "series_actuators", "with_actuators", "prefilter", "PREFILTER_HZ"]
+           "actuator_response", "series_actuators", "with_actuators", "prefilter", "PREFILTER_HZ", "wind_terms"]
 
 WIND_NED = ("wind_n", "wind_e", "wind_d")
 WIND_BODY = ["u_wind", "v_wind", "w_wind"]
@@ -219,8 +219,19 @@ class GustFit:
                 for i, j in self.free]
 
 
-def _name(states: Sequence[str], e: tuple[int, int]) -> str:
-    return f"E[{states[e[0]]},{WIND_BODY[e[1]]}]"
+def _name(states: Sequence[str], e: tuple[int, Any]) -> str:
+    """``E[state,u_wind]`` for an entry of E' (e[1] a wind index), ``E[state,v_wind^2]`` for the coefficient
+    of a second-order wind term (e[1] the term's name, :func:`wind_terms`)."""
+    return f"E[{states[e[0]]},{e[1] if isinstance(e[1], str) else WIND_BODY[e[1]]}]"
+
+
+def wind_terms(components: Sequence[int]) -> list[tuple[str, int, int]]:
+    """Second-order wind terms of the body-wind components ``components`` (indices into WIND_BODY):
+    every square and product, as (name, a, b) with the term ``V_a * V_b`` (m^2/s^2), e.g.
+    ``("v_wind^2", 1, 1)``, ``("u_wind*v_wind", 0, 1)``. Centred at zero wind: each has zero slope there."""
+    comps = sorted(set(int(c) for c in components))
+    return [(f"{WIND_BODY[a]}^2" if a == b else f"{WIND_BODY[a]}*{WIND_BODY[b]}", a, b)
+            for k, a in enumerate(comps) for b in comps[k:]]
 
 
 def _ridge(X: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -397,7 +408,7 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
                window_s: float | None = 10.0, input_delay_s: Sequence[float] | None = None,
                E_hold: np.ndarray | None = None, excitation: dict[str, dict[str, Any]] | None = None,
                cr_max_percent: float = 50.0, bound_factor: float = 10.0, actuators: dict | None = None,
-               prefilter_hz: Any = PREFILTER_HZ) -> GustFit:
+               prefilter_hz: Any = PREFILTER_HZ, second_order: bool | Sequence[str] = True) -> GustFit:
     """Time-domain estimate of E' with A, B, C, D held (tables must carry u_wind, v_wind, w_wind).
 
     actuators : known servo dynamics in series with the controls, {input: (wn_rad_s, zeta, order)}
@@ -405,13 +416,36 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
     prefilter_hz : the band (Hz) in which E' is fitted (:func:`prefilter`): controls, wind and outputs go
         through the same zero-phase Butterworth filter first. Default ``PREFILTER_HZ``, a 0.1 Hz high-pass
         (2nd order), 20 s trimmed at each end of each flight; ``None`` fits the unfiltered signals (the
-        former method). It
-        removes the quasi-static part of the response, where the nonlinear rotor is at the fan's mean-wind
-        operating point rather than hover. Measured on the benchmark (300 s, known servos, against hover
-        ``linearize()``): side-wind steps + nose-wise sweep at 3 m/s 20.5 % -> 6.9 %, the same at 1.5 m/s
-        11.5 % -> 4.2 %, two nose-wise sweeps at 3 m/s 2.5 % -> 6.9 % (less low-frequency information);
-        with seeds 31-34 the same designs improve in all 6 pairs (e.g. 20.2 -> 11.0 %), but 4 of them
-        still miss 15 % (a mean side wind of the turbulence; docs/identification-time.md).
+        former method). It removes the quasi-static part of the response, where the nonlinear rotor is at
+        the fan's mean-wind operating point rather than hover. Measured on the benchmark (300 s, known
+        servos, against hover ``linearize()``, linear wind terms only): side-wind steps + nose-wise sweep
+        at 3 m/s 20.5 % -> 6.9 %, the same at 1.5 m/s 11.5 % -> 4.2 %, two nose-wise sweeps 2.5 % -> 6.9 %.
+    second_order : second-order wind terms regressed beside the linear ones (eq. 18 extended to
+        ``x' = A x + B u + E' V + E2 [V_a V_b]``), so that the curvature of the wind response over the
+        0-3 m/s a fan visits does not bias the slope: E' is then the slope at zero wind (the hover
+        derivative ``linearize()`` gives), its CR from the joint covariance with E2. True (default): the
+        square of each excited wind component (``u_wind^2``...: :func:`wind_terms`), in each row whose state is
+        measured (an output: the curvature of an unmeasured state such as the flapping a_s, b_s is not
+        separable from its slope) and has a free entry of E'; also where the slope itself is structurally
+        zero at hover (d2(r')/du2 = +0.17 while E[r,u_wind] = 0: at the fan's mean nose-wise wind the yaw
+        rate responds to u_wind, and without the term that response is explained by E[r,v_wind]). Products are
+        left out by default: at the hover trim the physical model's second differences of the rate
+        equations in u*v, u*w, v*w are zero (its left-right and fore-aft symmetry; the squares are not:
+        d2(r')/dv2 = -0.12, d2(p')/dv2 = +0.03), and a free product with a component whose mean is far from
+        zero (the fan's) trades one-for-one with that component's slope (measured: E[r,u_wind*v_wind]
+        +0.065 and -0.074 on two seed pairs, E[r,v_wind] 12 % off). A sequence of term names (products
+        included) selects the terms; False: linear only (the former method). The terms are built from the
+        unfiltered disturbance input (centred at zero wind, not at the flight's mean) and then pass the
+        same prefilter. Selection is backward by significance, after a collinearity check: a term whose
+        variance inflation factor against its own components (1 / (1 - R^2) of the filtered term, low-passed
+        to 2 Hz, regressed on them) exceeds ``VIF_MAX`` = 10 (the usual multicollinearity limit) is dropped
+        first, e.g. a fan switched between two levels without turbulence, where v^2 is a rescaled v; then a
+        coefficient whose CR exceeds ``cr_max_percent`` (50 %, |t| < 2, partial F < 4) is dropped (held at
+        0) and the rest refitted, worst first, as held entries of E' are. The estimates (and each term's
+        variance inflation) are
+        in ``details["second_order"]``. Why: the Dryden turbulence leaves a mean side wind of 0.3-1.3 m/s
+        over a 150 s flight, and ``E[r,v_wind]`` (tail rotor) steepens from -1.30 at hover to -1.44 at
+        1 m/s; measured on seeds 31-34 (docs/identification-time.md) the linear fit gave -1.46..-1.66.
 
     excitation : :func:`wind_excitation` of the measured body wind; entries of a column not excited are
         held at ``E_hold`` (the physical E', else 0). Entries with CR > cr_max_percent or implausible
@@ -422,29 +456,61 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
     Aa, Ba, Ca = with_actuators(A, B, C, inputs, actuators)
     na = Aa.shape[0]
     band = _band(prefilter_hz)
-    if u_trim is not None:  # deviations from trim before any filter (a low-pass alone keeps the mean)
-        tables = [df.assign(**{i: df[i] - float(u0) for i, u0 in zip(inputs, u_trim)}) for df in tables]
-    tables = prefilter(tables, list(inputs) + WIND_BODY + list(outputs), band)  # the same filter on all
-    data, t, segs = _concat(tables, list(inputs) + WIND_BODY + list(outputs))
-    u = data[:, :m]
-    w = data[:, m:m + 3]
-    y = data[:, m + 3:]
     free = [(int(i), int(j)) for i, j in free]
     held = _initial_holds(free, states, excitation)
-    delays = None if input_delay_s is None else list(input_delay_s) + [0.0, 0.0, 0.0]
+    terms = _second_order_terms(second_order, free, states, held, excitation)
+    term_names = [t[0] for t in terms]
+    measured = {i for i in range(n) if np.any(C[:, i] != 0)}  # rows whose state is an output
+    free2 = [(i, nm) for nm, a, b in terms for i in sorted({e[0] for e in free if _name(states, e) not in held})
+             if i in measured]
+    if u_trim is not None:  # deviations from trim before any filter (a low-pass alone keeps the mean)
+        tables = [df.assign(**{i: df[i] - float(u0) for i, u0 in zip(inputs, u_trim)}) for df in tables]
+    if terms:  # from the unfiltered wind: the product of filtered signals is not the filtered product
+        tables = [df.assign(**{nm: np.asarray(df[WIND_BODY[a]], float) * np.asarray(df[WIND_BODY[b]], float)
+                               for nm, a, b in terms}) for df in tables]
+    dist = WIND_BODY + term_names
+    nd = len(dist)
+    tables = prefilter(tables, list(inputs) + dist + list(outputs), band)  # the same filter on all
+    data, t, segs = _concat(tables, list(inputs) + dist + list(outputs))
+    u = data[:, :m]
+    w = data[:, m:m + nd]
+    y = data[:, m + nd:]
+    collinear: dict[str, float] = {}
+    vifs: dict[str, float] = {}
+    if terms:  # in the model's band (2 Hz, as wind_excitation): the anemometer's white noise is no variation
+        from scipy import signal
+
+        dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
+        sos = signal.butter(4, 2.0, fs=1 / dt, output="sos") if 2.0 < 0.5 / dt else None
+        wl = signal.sosfiltfilt(sos, w, axis=0) if sos is not None else w
+    for k, (nm, a, b) in enumerate(terms):  # a term that only rescales its components cannot give curvature
+        X = np.column_stack([np.ones(len(wl))] + [wl[:, c] for c in sorted({a, b})])
+        z = wl[:, 3 + k]
+        res_z = z - X @ np.linalg.lstsq(X, z, rcond=None)[0]
+        vif = float(np.var(z) / max(float(np.var(res_z)), 1e-300))
+        vifs[nm] = vif
+        if vif > VIF_MAX:
+            collinear[nm] = vif
+    if collinear:
+        for e in free2:
+            if e[1] in collinear:
+                held[_name(states, e)] = (f"dropped: not separable from the slope (variance inflation "
+                                          f"{min(collinear[e[1]], 1e6):.0f} > {VIF_MAX:g} in the 2 Hz band)")
+    delays = None if input_delay_s is None else list(input_delay_s) + [0.0] * nd
+    col = {**{j: j for j in range(3)}, **{nm: 3 + k for k, nm in enumerate(term_names)}}
 
     def solve(active):
-        base = np.zeros((n, 3))
+        base = np.zeros((n, nd))
         for e in free:
             if e not in active and E_hold is not None:
                 base[e] = float(np.asarray(E_hold)[e])
 
-        def mats(theta):  # eq. 18: x' = A x + B u + E' V_wind, the wind as three more inputs
-            E = np.zeros((na, 3))
+        def mats(theta):  # eq. 18: x' = A x + B u + E' V_wind, the wind as three more inputs (+ E2 terms)
+            E = np.zeros((na, nd))
             E[:n] = base
             for e, v in zip(active, theta):
-                E[e] = v
-            return Aa, np.hstack([Ba, E]), Ca, np.hstack([D, np.zeros((C.shape[0], 3))])
+                E[e[0], col[e[1]]] = v
+            return Aa, np.hstack([Ba, E]), Ca, np.hstack([D, np.zeros((C.shape[0], nd))])
 
         st = as_structure(mats, names=[_name(states, e) for e in active], theta0=np.zeros(len(active)))
         res = OutputError(st, window_s=window_s, input_delay_s=delays, max_iter=6, hold="linear").fit(
@@ -463,14 +529,43 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
         cov[np.diag_indices_from(cov)] = d
         return res.theta, cov, res
 
-    active, theta, cov, res = _fit_with_holds(solve, free, held, states, cr_max_percent, _bound(E_hold, bound_factor))
+    active, theta, cov, res = _fit_with_holds(solve, free + free2, held, states, cr_max_percent,
+                                              _bound(E_hold, bound_factor))
     values = dict(zip(active, theta))
-    cov_of = {(a, b): cov[ia, ib] for ia, a in enumerate(active) for ib, b in enumerate(active)}
+    first = [e for e in active if not isinstance(e[1], str)]
+    idx = {e: k for k, e in enumerate(active)}
+    cov_of = {(a, b): cov[idx[a], idx[b]] for a in first for b in first}  # marginal: joint fit with E2
+    kept = {_name(states, e): {"state": states[e[0]], "term": e[1], "value": float(values[e]),
+                               "cr": float(np.sqrt(max(cov[idx[e], idx[e]], 0.0)))}
+            for e in active if isinstance(e[1], str)}
+    dropped = {_name(states, e): held.pop(_name(states, e)) for e in free2 if _name(states, e) in held}
     details = {"window_s": window_s, "samples": int(len(t)), "excitation": excitation,
-               "series_actuators": dict(actuators or {}), "prefilter_hz": None if band is None else list(band)}
+               "series_actuators": dict(actuators or {}), "prefilter_hz": None if band is None else list(band),
+               "second_order": {"terms": term_names, "candidates": [_name(states, e) for e in free2],
+                                "kept": kept, "dropped": dropped, "vif": vifs}}
     if res is not None:
         details.update(iterations=res.iterations, noise_rms=np.sqrt(res.R).tolist())
     return _assemble("time", n, free, states, E_hold, held, values, cov_of, details)
+
+
+VIF_MAX = 10.0  # largest variance inflation factor of a second-order term against its own components
+
+
+def _second_order_terms(second_order, free, states, held, excitation) -> list[tuple[str, int, int]]:
+    """The (name, a, b) wind terms fit_e_time regresses: see its ``second_order``."""
+    if second_order is False or second_order is None:
+        return []
+    comps = sorted({e[1] for e in free if _name(states, e) not in held})
+    if excitation is not None:
+        comps = [j for j in comps if excitation[WIND_BODY[j]]["excited"]]
+    if second_order is True:  # squares only: the hover's symmetry leaves no cross products (see fit_e_time)
+        return [t for t in wind_terms(comps) if t[1] == t[2]]
+    names = list(second_order)
+    known = {t[0]: t for t in wind_terms(range(3))}
+    bad = [nm for nm in names if nm not in known]
+    if bad:
+        raise IdentificationError(f"unknown second-order wind term(s) {', '.join(bad)} (known: {', '.join(known)})")
+    return [known[nm] for nm in names]
 
 
 def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str], outputs: Sequence[str],
@@ -819,13 +914,14 @@ class GustResult:
     holdout: dict[str, VerificationResult]
     chosen: str
     notes: list[str] = field(default_factory=list)
+    disturbance_input: str = "measured"  # or "relative" (body wind minus body velocity): what E' multiplies
 
     @property
     def E(self) -> np.ndarray:
         return self.fits[self.chosen].E
 
     def summary(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"chosen": self.chosen, "notes": self.notes}
+        out: dict[str, Any] = {"chosen": self.chosen, "notes": self.notes, "disturbance_input": self.disturbance_input}
         for k, f in self.fits.items():
             out[k] = {"E": f.E.tolist(), "cr": f.cr.tolist(), "free": [list(e) for e in f.free],
                       "held": dict(f.held), "details": f.details}
@@ -856,11 +952,12 @@ def _with_wind_model(model: Any, E: np.ndarray) -> Any:
 
 
 def _fit_one(meth, model, C, D, tables, outs, free, window_s, delays, w_max_rad_s, E_physical, excitation,
-             cr_max_percent, actuators, prefilter_hz=PREFILTER_HZ) -> GustFit:
+             cr_max_percent, actuators, prefilter_hz=PREFILTER_HZ, second_order=True) -> GustFit:
     if meth == "time":
         return fit_e_time(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
                           window_s=window_s, input_delay_s=delays, E_hold=E_physical, excitation=excitation,
-                          cr_max_percent=cr_max_percent, actuators=actuators, prefilter_hz=prefilter_hz)
+                          cr_max_percent=cr_max_percent, actuators=actuators, prefilter_hz=prefilter_hz,
+                          second_order=second_order)
     return fit_e_frequency(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
                            w_max_rad_s=w_max_rad_s, E_hold=E_physical, excitation=excitation,
                            cr_max_percent=cr_max_percent, input_delay_s=delays, actuators=actuators)
@@ -872,7 +969,7 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
                   window_s: float | None = 10.0, w_max_rad_s: float = 12.0,
                   relative_wind: bool | str = False, rate_hz: float | None = 50.0,
                   min_rms_m_s: float = 0.2, min_share: float = 0.2, cr_max_percent: float = 50.0,
-                  prefilter_hz: Any = PREFILTER_HZ) -> GustResult:
+                  prefilter_hz: Any = PREFILTER_HZ, second_order: bool | Sequence[str] = True) -> GustResult:
     """Estimate E' for ``model`` (IdentifiedModel: A, B held) from gust flights; predict ``holdout``.
 
     flights, holdout : Flight objects or uniform DataFrames with the NED wind logged.
@@ -890,6 +987,7 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
         conditioned on the controls); columns below them are held at ``E_physical`` (0 without it).
     cr_max_percent : entries with a larger CR bound are held (both methods).
     prefilter_hz : the time method's fit band (:func:`fit_e_time`; default a 0.1 Hz high-pass, None = off).
+    second_order : the time method's second-order wind terms (:func:`fit_e_time`; default on, False = off).
     Held entries are listed per method in ``GustFit.held`` and summarised in ``notes``.
     The estimate written by :meth:`GustResult.apply` is the method with the lower held-out TIC (time if
     no holdout is given: its bounds are exact least-squares bounds).
@@ -942,7 +1040,7 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
             raise IdentificationError(f"unknown gust method {meth!r} (frequency, time)")
         try:
             fits[meth] = _fit_one(meth, model, C, D, tables, outs, free, window_s, delays, w_max_rad_s,
-                                  E_physical, excitation, cr_max_percent, actuators, prefilter_hz)
+                                  E_physical, excitation, cr_max_percent, actuators, prefilter_hz, second_order)
             other = {k: v for k, v in fits[meth].held.items() if v != NOT_EXCITED}
             if other:
                 notes.append(f"{meth} method held " + "; ".join(f"{k} ({v[6:]})" for k, v in other.items()))
@@ -958,11 +1056,11 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
         hdf = body_wind(hdf, relative=bool(relative_wind))
         for meth, fit in fits.items():
             hold[meth] = verify(_with_wind_model(model, fit.E), hdf, outputs=outs, window_s=window_s, hold="linear",
-                                rate_hz=None)
+                                rate_hz=None, wind=False)  # the wind is already an input of [B E']
         hold["none"] = verify(_with_wind_model(model, np.zeros((len(model.states), 3))), hdf, outputs=outs,
-                              window_s=window_s, hold="linear", rate_hz=None)
+                              window_s=window_s, hold="linear", rate_hz=None, wind=False)
         chosen = min(fits, key=lambda k: hold[k].tic_mean)
     else:
         chosen = "time" if "time" in fits else next(iter(fits))
         notes.append("no held-out gust flight given: the prediction TIC was not measured")
-    return GustResult(fits, hold, chosen, notes)
+    return GustResult(fits, hold, chosen, notes, "relative" if relative_wind else "measured")

@@ -4,6 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from heliid.errors import IdentificationError
 from heliid.ident.gust import (
     NoWindMeasurementError,
     body_wind,
@@ -92,9 +93,11 @@ def flights():
 
 
 def test_time_domain_e_recovered(flights):
-    """Unfiltered signals (prefilter_hz=None, the method before the default band)."""
+    """Unfiltered signals, linear wind terms (prefilter_hz=None, second_order=False: the method before the
+    default band and the second-order terms)."""
     tabs = [f.assign(delta_lat=f.delta_lat - 0.01) for f in flights]
-    fit = fit_e_time(A, B, C, np.zeros((2, 1)), tabs, INPUTS, OUTPUTS, STATES, FREE, prefilter_hz=None)
+    fit = fit_e_time(A, B, C, np.zeros((2, 1)), tabs, INPUTS, OUTPUTS, STATES, FREE, prefilter_hz=None,
+                     second_order=False)
     est = np.array([fit.E[i, j] for i, j in FREE])
     tru = np.array([E[i, j] for i, j in FREE])
     crs = np.array([fit.cr[i, j] for i, j in FREE])
@@ -354,3 +357,52 @@ def test_prefilter_bad_band_is_one_line_error(bad):
     df = pd.DataFrame({"time": np.arange(0, 100, 0.02), "x": 0.0})
     with pytest.raises(IdentificationError):
         prefilter([df], ["x"], bad)
+
+
+def _quadratic_gust_flight(seed, T=150.0, offset=0.0, wind_noise=0.05):
+    """The synthetic closed loop with a curved wind response, p' = ... + E[p,v] v + K2 v^2 (known truth):
+    the fan steps 0 <-> 3 m/s on top of a steady side wind ``offset`` (m/s), so a linear fit sees the slope
+    at the flight's mean wind, not at zero wind."""
+    rng, dt, t, exc, v_w, u_w = _fan_test_inputs(seed, T)
+    v_w = v_w + offset + 0.3 * sum(np.sin(2 * np.pi * f * t + rng.uniform(0, 6)) for f in np.geomspace(0.05, 1.5, 8))
+    wb = np.column_stack([u_w, v_w, np.zeros_like(t)])
+    Acl = A - B @ K
+    Bcl = np.hstack([B, E, K2_COLUMN])
+    x = simulate_linear(Acl, Bcl, np.eye(3), np.zeros((3, 5)), np.column_stack([exc, wb, v_w ** 2]), dt,
+                        hold="linear")
+    u = (-x @ K.T)[:, 0] + exc
+    y = x[:, :2] + rng.normal(0, [0.0008, 0.004], (len(t), 2))
+    df = pd.DataFrame({"time": t, "phi": y[:, 0], "p": y[:, 1], "theta": 0.0, "psi": 0.0, "delta_lat": u,
+                       "wind_n": wb[:, 0] + rng.normal(0, wind_noise, len(t)),
+                       "wind_e": wb[:, 1] + rng.normal(0, wind_noise, len(t)), "wind_d": 0.0})
+    return body_wind(df[::2].reset_index(drop=True))
+
+
+K2_COLUMN = np.array([[0.0], [-0.05], [0.0]])  # p' gains -0.05 v^2: the slope is -0.6 at 0, -0.75 at 1.5 m/s
+
+
+def test_second_order_terms_give_the_slope_at_zero_wind():
+    """A curved wind response flown around a mean side wind of 1 m/s: the linear fit's E[p,v_wind] is the slope
+    at the visited winds (about -0.6 - 2 * 0.05 * 2 = -0.8), the default (second-order terms) the slope at zero
+    wind within 3 CR, and K2 itself is recovered."""
+    fl = [_quadratic_gust_flight(s, offset=1.0) for s in (3, 4)]
+    lin = fit_e_time(A, B, C, np.zeros((2, 1)), fl, INPUTS, OUTPUTS, STATES, FREE, second_order=False)
+    fit = fit_e_time(A, B, C, np.zeros((2, 1)), fl, INPUTS, OUTPUTS, STATES, FREE)
+    assert lin.E[1, 1] < -0.7  # the bias the terms remove
+    assert abs(fit.E[1, 1] - E[1, 1]) < 3 * fit.cr[1, 1] and abs(fit.E[1, 1] / E[1, 1] - 1) < 0.05, \
+        (fit.E[1, 1], fit.cr[1, 1])
+    kept = fit.details["second_order"]["kept"]
+    # K2 within 5 % (not 3 CR: the 0.05 m/s anemometer noise attenuates it, measured -0.0490, 4.8 CR)
+    assert abs(kept["E[p,v_wind^2]"]["value"] / K2_COLUMN[1, 0] - 1) < 0.05, kept
+    # overall: 6.5 % against the linear fit's 17 %. Not below 5 %: the u fan's 0/1 m/s plateaus make u_wind and
+    # u_wind^2 nearly collinear (correlation 0.89 after the prefilter), and E[p,u_wind] (truth 0) trades with
+    # E[p,u_wind^2] (measured -0.038 and +0.016): curvature needs wind variation at more than two levels
+    assert relative_frobenius(fit.E, E) < 0.5 * relative_frobenius(lin.E, E)
+    # the terms regressed: squares of the excited components, in the measured rows with a free entry (p; b_s
+    # is not measured, phi has no free entry)
+    assert set(fit.details["second_order"]["candidates"]) == {"E[p,u_wind^2]", "E[p,v_wind^2]"}
+    # named terms (products included) are accepted, unknown names are one-line errors
+    only = fit_e_time(A, B, C, np.zeros((2, 1)), fl, INPUTS, OUTPUTS, STATES, FREE, second_order=["u_wind*v_wind"])
+    assert only.details["second_order"]["terms"] == ["u_wind*v_wind"]
+    with pytest.raises(IdentificationError, match="unknown second-order wind term"):
+        fit_e_time(A, B, C, np.zeros((2, 1)), fl, INPUTS, OUTPUTS, STATES, FREE, second_order=["v^2"])

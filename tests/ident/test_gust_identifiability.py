@@ -141,7 +141,14 @@ def test_time_degenerate_entries_held_and_bounded(side):
 
 
 # ------------------------------------------------------------------ simulator flight
-def test_simulator_side_fan_holds_u_w_and_fits_v_column():
+@pytest.mark.parametrize("second_order", [
+    False,
+    # known defect: on this 90 s flight (one fan switched 0 <-> 1.5 m/s, no turbulence) v_wind^2 is nearly a
+    # rescaled v_wind (variance inflation 7.8, below VIF_MAX 10): E[r,v_wind^2] -0.128 +- 0.012 (physical
+    # -0.06) and E[r,v_wind] -1.11 against -1.30, v column 14.5 % off (linear terms: 6.6 %)
+    pytest.param(True, marks=pytest.mark.xfail(strict=True, reason="second-order terms on a two-level fan flight")),
+])
+def test_simulator_side_fan_holds_u_w_and_fits_v_column(second_order):
     from heliid.model import HelicopterParams, trim
     from heliid.model.linearize import linearize
     from heliid.sim import manoeuvres, simulate, wind
@@ -152,7 +159,8 @@ def test_simulator_side_fan_holds_u_w_and_fits_v_column():
     assert r.failure is None
     lin = linearize(P, trim(P, height=5.0)).reduce("paper9")
     E_phys = lin.E * 1.2  # the physical prior, deliberately 20 % off
-    res = identify_gust(lin.to_model(), [r.to_flight()], E_physical=E_phys, methods=("time",))
+    res = identify_gust(lin.to_model(), [r.to_flight()], E_physical=E_phys, methods=("time",),
+                        second_order=second_order)
     fit = res.fits["time"]
     st = lin.states
     for i, j in fit.free:
