@@ -15,7 +15,9 @@ ones each method uses are):
                held out for the prediction check; writes ``out`` (E, E_source="gust-identified"). Without
                a wind measurement: one line saying so, the physical df/dV_wind printed, exit 2.
 ``run_verify`` verification of ``--model`` on each flight: TIC, J_rms, residual whiteness, PNG plot
-               (``--plots`` folder, default beside the model); a model with TIC > 0.3 is flagged.
+               (``--plots`` folder, default beside the model); a model with TIC > 0.3 is flagged. A model
+               with E' is driven by the flight's measured wind as well unless ``wind`` is False
+               (``--no-wind``); the disturbances used are printed and in the report.
 """
 
 from __future__ import annotations
@@ -232,7 +234,7 @@ def run_verify(**opts: Any) -> None:
     for path, f in zip(opts["flights"], flights):
         spans = ranges or [(None, None)]
         for a, b in spans:
-            res = verify(model, f, t_start=a, t_end=b)
+            res = verify(model, f, t_start=a, t_end=b, wind="auto" if opts.get("wind", True) else False)
             label = Path(path).name + ("" if a is None else f" [{a:g}-{b:g} s]")
             print_table(f"verification on {label} (window {res.window_s or 'whole'} s)",
                         ["output", "TIC", "rms error", "white residual", "flag"],
@@ -242,6 +244,8 @@ def run_verify(**opts: Any) -> None:
             verdict = "model FLAGGED: TIC > 0.3" if res.flagged else "passes TIC <= 0.3"
             console.print(f"J_rms = {res.j_rms:.2f} (deg, deg/s, ft/s; guideline <= 1-2); mean TIC "
                           f"{res.tic_mean:.3f}; {verdict}")
+            console.print("disturbances used: " + (", ".join(res.disturbances) + " (measured wind through E')"
+                                                   if res.disturbances else "none (controls only)"))
             for n in res.notes:
                 console.print(n)
             any_flag |= bool(res.flagged)

@@ -58,12 +58,15 @@ def _fmt(v) -> str:
 @click.option("--format", "fig_format", type=click.Choice(["png", "svg"]), default="png", show_default=True)
 @click.option("--model", "model_path", type=click.Path(exists=True, dir_okay=False), default=None,
               help="MODEL.json to verify (--method verify).")
+@click.option("--no-wind", "no_wind", is_flag=True,
+              help="--method verify: simulate the controls only. By default a model with E' is also driven by "
+                   "the flight's measured wind (anemometer, rotated to body axes with the measured attitude).")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the verification results as JSON (--method verify): TIC, rms error, J_rms and "
                    "residual tests per flight and segment.")
 @user_errors
 def identify(flights, method, structure, out, segments, pairs, free, params_file, w_max, w_min, no_reduce, estimator,
-             window_s, plots, fig_format, model_path, report_path):
+             window_s, plots, fig_format, model_path, report_path, no_wind):
     """Identify a linear model from sweep flights and write MODEL.json."""
     if report_path is not None and method != "verify":
         raise HeliidError("--report is for --method verify")
@@ -71,6 +74,8 @@ def identify(flights, method, structure, out, segments, pairs, free, params_file
         raise HeliidError("--estimator is for --method freq")
     if window_s is not None and method != "time":
         raise HeliidError("--window is for --method time")
+    if no_wind and method != "verify":
+        raise HeliidError("--no-wind is for --method verify")
     if method != "freq":
         # `heliid identify --method verify MODEL.json FLIGHT`: a .json file among the positionals is the model
         models = [f for f in flights if str(f).lower().endswith(".json") and os.path.isfile(f)]
@@ -81,7 +86,8 @@ def identify(flights, method, structure, out, segments, pairs, free, params_file
             flights = tuple(f for f in flights if f != model_path)
         kwargs = dict(flights=flights, structure=structure, out=out, segments=segments, pairs=pairs, free=free,
                       params_file=params_file, w_max=w_max, w_min=w_min, no_reduce=no_reduce, plots=plots,
-                      fig_format=fig_format, model_path=model_path, report_path=report_path, window_s=window_s)
+                      fig_format=fig_format, model_path=model_path, report_path=report_path, window_s=window_s,
+                      wind=not no_wind)
         try:
             mod = importlib.import_module("heliid.cli._identify_time")
             fn = getattr(mod, f"run_{method}")

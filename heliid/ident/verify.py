@@ -16,7 +16,16 @@ the result: a shorter window flatters the model, so compare models at the same w
 Metrics, per output: Theil inequality coefficient ``TIC = rms(y - y_hat) / (rms(y) + rms(y_hat))``
 (0 = perfect, 1 = no skill; guideline TIC <= 0.25-0.3, a model above ``tic_limit`` = 0.3 is flagged),
 rms error in SI units, and CIFER's ``J_rms`` over all outputs in CIFER's units (deg, deg/s, ft/s,
-ft/s^2; guideline J_rms <= 1-2). Residual analysis (:func:`residual_analysis`): normalised residual
+ft/s^2; guideline J_rms <= 1-2).
+
+Wind. When the model has a disturbance matrix E' (MODEL.json ``"E"``, e.g. from ``identify --method gust``
+or the physical ``linearize()``) and the flight logs the measured wind (the anemometer's ``wind_n, wind_e,
+wind_d``, NED, m/s), the model is driven by the measured body wind through E' as well (eq. 18,
+``x' = A x + B u + E' V_wind``): ``V_body = R_nb(phi, theta, psi)^T (V_ned - V_ned,trim)`` with the measured
+attitude (eq. 2, as :func:`heliid.ident.gust.body_wind`). A model whose E' was identified on the
+air-relative wind (``extra["gust"]["disturbance_input"] == "relative"``) gets the body wind minus the
+measured body velocity. ``wind=False`` switches this off; ``VerificationResult.disturbances`` and its notes
+say which disturbances were used. Residual analysis (:func:`residual_analysis`): normalised residual
 autocorrelation and residual-input cross-correlation with 95 % bounds +-1.96/sqrt(N), the share of lags
 outside them, and a Ljung-Box portmanteau test of whiteness.
 """
@@ -155,6 +164,7 @@ class VerificationResult:
     residuals: ResidualAnalysis
     biases: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    disturbances: list[str] = field(default_factory=list)  # measured disturbances the model was driven by
 
     @property
     def flagged(self) -> list[str]:
@@ -172,7 +182,7 @@ class VerificationResult:
         return {"outputs": self.outputs, "tic": self.tic, "tic_mean": self.tic_mean, "rms_error": self.rms_error,
                 "j_rms": self.j_rms, "tic_limit": self.tic_limit, "flagged": self.flagged, "passed": self.passed,
                 "window_s": self.window_s, "residuals": self.residuals.to_dict(), "biases": self.biases,
-                "notes": self.notes}
+                "disturbances": self.disturbances, "notes": self.notes}
 
     def plot_png(self, title: str = "verification") -> bytes:
         """Measured vs predicted outputs (angles in deg), one panel per output, as PNG bytes."""
@@ -301,7 +311,7 @@ def _model_trim(model: Any, kind: str, names: Sequence[str]) -> np.ndarray:
 def verify(model: Any, flight: Any, outputs: Sequence[str] | None = None, t_start: float | None = None,
            t_end: float | None = None, window_s: float | None | str = "auto", tic_limit: float = TIC_LIMIT,
            state_bias: bool = True, max_lag: int = 25, hold: str = "zoh", rate_hz: float | None = 50.0,
-           actuators: dict | str | None = "model") -> VerificationResult:
+           actuators: dict | str | None = "model", wind: bool | str = "auto") -> VerificationResult:
     """Verify ``model`` (an IdentifiedModel) on ``flight`` (Flight or uniform DataFrame), see module docstring.
 
     outputs : model outputs to compare (default: every model output the flight measures).
@@ -312,7 +322,12 @@ def verify(model: Any, flight: Any, outputs: Sequence[str] | None = None, t_star
         (default) takes the model's own (:func:`series_actuators`: MODEL.json's
         ``structure_definition.series_actuators``, which the frequency-domain fit identified the model with),
         None or {} simulates without.
+    wind : drive the model by the measured body wind through its E' (module docstring). "auto" (default):
+        when the model has E' and the flight logs the wind, else without (said in the notes); True: required
+        (an error when either is missing); False: controls only.
     """
+    if wind not in ("auto", True, False):
+        raise IdentificationError(f"wind must be 'auto', True or False, got {wind!r}")
     df = flight_table(flight, t_start, t_end, rate_hz)
     outs = [o for o in (outputs or model.outputs)]
     unknown = [o for o in outs if o not in model.outputs]
@@ -339,16 +354,66 @@ def verify(model: Any, flight: Any, outputs: Sequence[str] | None = None, t_star
     act = series_actuators(model) if isinstance(actuators, str) and actuators == "model" else (actuators or None)
     if act:
         notes.append("simulated with the known series servos of " + ", ".join(sorted(act)))
-    st = matrix_structure(model.A, model.B, C, D, free=[], states=model.states, inputs=model.inputs, outputs=outs,
+    B, D_all, names = model.B, D, list(model.inputs)
+    wb, dist = _measured_body_wind(model, df, wind, notes)
+    if wb is not None:  # eq. 18: the measured body wind as three more inputs through E'
+        B = np.hstack([model.B, np.asarray(model.E, float)])
+        D_all = np.hstack([D, np.zeros((len(outs), len(dist)))])
+        names += dist
+        u = np.hstack([u, wb])
+        delays += [0.0] * len(dist)
+    st = matrix_structure(model.A, B, C, D_all, free=[], states=model.states, inputs=names, outputs=outs,
                           actuators=act)
     res = OutputError(st, window_s=window_s, state_bias=state_bias, input_delay_s=delays,
                       hold=hold).fit(t, u, y)
     ok = np.all(np.isfinite(res.y_hat), axis=1)
     ticv = tic(y[ok], res.y_hat[ok])
     rmse = np.sqrt(np.mean((y[ok] - res.y_hat[ok]) ** 2, axis=0))
-    ra = residual_analysis(y[ok] - res.y_hat[ok], u[ok], max_lag, outs, model.inputs)
+    ra = residual_analysis(y[ok] - res.y_hat[ok], u[ok], max_lag, outs, names)
     return VerificationResult(
-        outs, list(model.inputs), t, y, res.y_hat, u, dict(zip(outs, map(float, ticv))),
+        outs, names, t, y, res.y_hat, u, dict(zip(outs, map(float, ticv))),
         dict(zip(outs, map(float, rmse))), j_rms(y[ok], res.y_hat[ok], outs), tic_limit, window_s, ra,
         {"output": dict(zip(outs, map(float, res.by))), "state": dict(zip(model.states, map(float, res.bx)))},
-        notes)
+        notes, dist if wb is not None else [])
+
+
+WIND_NED = ("wind_n", "wind_e", "wind_d")
+
+
+def _measured_body_wind(model: Any, df: pd.DataFrame, wind: bool | str, notes: list[str]
+                        ) -> tuple[np.ndarray | None, list[str]]:
+    """(N, 3) body-axis wind (m/s, deviation from the model's trim wind) that drives E' in :func:`verify`,
+    and the disturbance names; (None, []) when the wind is not used (the reason appended to ``notes``)."""
+    E = getattr(model, "E", None)
+    dist = list(getattr(model, "disturbances", None) or [])
+    if wind is False:
+        if E is not None:
+            notes.append("disturbances: none (wind input switched off); controls only")
+        return None, []
+    has_wind = all(c in df for c in WIND_NED) and bool(np.any(np.isfinite(np.asarray(df[list(WIND_NED)], float))))
+    reason = None
+    if E is None:
+        reason = "the model has no disturbance matrix E'"
+    elif dist != ["u_wind", "v_wind", "w_wind"]:
+        reason = f"the model's disturbances are {', '.join(dist)}, not the body wind u_wind, v_wind, w_wind"
+    elif not has_wind:
+        reason = "the flight logs no wind measurement (wind_n, wind_e, wind_d)"
+    elif not all(c in df for c in ("phi", "theta", "psi")):
+        reason = "the flight lacks the attitude (phi, theta, psi) that rotates the wind into body axes"
+    if reason is not None:
+        if wind is True:
+            raise IdentificationError(f"cannot drive the model by the measured wind: {reason}")
+        if E is not None:
+            notes.append(f"disturbances: none ({reason}); controls only")
+        return None, []
+    from heliid.ident.gust import body_wind  # gust imports this module: late import
+
+    fc = (getattr(model, "trim", None) or {}).get("flight_condition", {}) or {}
+    w0 = np.asarray(fc.get("wind_ned", (0.0, 0.0, 0.0)), float)
+    shifted = df.assign(**{c: np.asarray(df[c], float) - w0[k] for k, c in enumerate(WIND_NED)})
+    relative = ((getattr(model, "extra", None) or {}).get("gust") or {}).get("disturbance_input") == "relative"
+    wb = np.asarray(body_wind(shifted, relative=relative)[dist], float)
+    src = getattr(model, "E_source", None) or "unknown source"
+    notes.append(f"disturbances: measured {'air-relative ' if relative else ''}body wind {', '.join(dist)} "
+                 f"through E' ({src}; anemometer wind_n/e/d rotated with the measured attitude)")
+    return wb, dist

@@ -153,3 +153,75 @@ def test_doublet_sequence_verification_flight():
     assert doublet_sequence("col", amplitudes={"col": 0.001}).excitation.max() == pytest.approx(0.001)
     with pytest.raises(ParameterError, match="unknown axis"):
         doublet_sequence(("lat", "yaw"))
+
+
+# ------------------------------------------------------------------------------- the measured wind through E'
+A_W = np.array([[-2.0, 0.5], [0.3, -1.5]])  # p, r: a stable lateral-directional pair
+B_W = np.array([[20.0, 0.0], [0.0, -15.0]])  # delta_lat, delta_ped
+E_W = np.array([[0.0, 0.19, -0.07], [0.05, -1.3, 0.77]])  # per body wind u, v, w (m/s)
+PSI_W = 0.3  # heading (rad): the anemometer's NED wind is not the body wind
+
+
+def _wind_flight(seed=0, T=60.0, wind_noise=0.0):
+    """p, r from scipy.signal.lsim (the independent oracle) driven by controls and a body wind; the table
+    logs the NED wind an anemometer would (V_ned = Rz(psi) V_body at level attitude)."""
+    import scipy.signal
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(0, T, 0.02)
+    u = np.column_stack([sum(0.01 * np.sin(2 * np.pi * f * t + rng.uniform(0, 6)) for f in np.geomspace(0.1, 2, 8))
+                         for _ in range(2)])
+    steps = 3.0 * ((t % 20) > 10)  # a fan switched 0 <-> 3 m/s across the nose
+    gust = [sum(0.3 * np.sin(2 * np.pi * f * t + rng.uniform(0, 6)) for f in np.geomspace(0.05, 1.5, 10))
+            for _ in range(3)]
+    wb = np.column_stack([gust[0], scipy.signal.lfilter([0.05], [1, -0.95], steps) + gust[1], 0.5 * gust[2]])
+    sys = scipy.signal.StateSpace(A_W, np.hstack([B_W, E_W]), np.eye(2), np.zeros((2, 5)))
+    _, y, _ = scipy.signal.lsim(sys, np.hstack([u, wb]), t)
+    c, s = np.cos(PSI_W), np.sin(PSI_W)
+    wn, we = c * wb[:, 0] - s * wb[:, 1], s * wb[:, 0] + c * wb[:, 1]
+    noise = rng.normal(0, 0.002, y.shape)
+    df = pd.DataFrame({"time": t, "p": y[:, 0] + noise[:, 0], "r": y[:, 1] + noise[:, 1],
+                       "phi": 0.0, "theta": 0.0, "psi": PSI_W, "delta_lat": u[:, 0], "delta_ped": u[:, 1],
+                       "wind_n": wn + rng.normal(0, wind_noise, len(t)),
+                       "wind_e": we + rng.normal(0, wind_noise, len(t)), "wind_d": wb[:, 2]})
+    return df, y
+
+
+def _wind_model(E=E_W):
+    return IdentifiedModel(A=A_W, B=B_W, C=np.eye(2), D=np.zeros((2, 2)), states=["p", "r"],
+                           inputs=["delta_lat", "delta_ped"], outputs=["p", "r"], E=E, E_source="gust-identified")
+
+
+def test_verify_drives_the_model_by_the_measured_wind_like_lsim():
+    df, y_true = _wind_flight()
+    on = verify(_wind_model(), df, window_s=None, hold="linear", rate_hz=None)
+    assert on.disturbances == ["u_wind", "v_wind", "w_wind"]
+    assert any("measured body wind" in n for n in on.notes)
+    # the prediction is the oracle's noise-free response (nuisance biases and x0 fitted, all near zero)
+    err = np.sqrt(np.mean((on.y_hat - y_true) ** 2, axis=0)) / np.sqrt(np.mean(y_true ** 2, axis=0))
+    assert np.all(err < 0.01), err
+    off = verify(_wind_model(), df, window_s=None, hold="linear", rate_hz=None, wind=False)
+    assert off.disturbances == [] and any("switched off" in n for n in off.notes)
+    assert max(on.tic.values()) < 0.02 and off.tic["r"] > 10 * on.tic["r"], (on.tic, off.tic)
+    # a wrong E' (10 % too weak in yaw) is visible in the TIC
+    E_bad = E_W.copy()
+    E_bad[1, 1] *= 0.9
+    bad = verify(_wind_model(E_bad), df, window_s=None, hold="linear", rate_hz=None)
+    assert bad.tic["r"] > 2 * on.tic["r"]
+
+
+def test_verify_wind_needs_e_and_a_measured_wind():
+    df, _ = _wind_flight(T=20.0)
+    no_e = _wind_model()
+    no_e.E = None
+    res = verify(no_e, df, window_s=None, hold="linear", rate_hz=None)  # auto: a model without E' simulates controls
+    assert res.disturbances == []
+    with pytest.raises(IdentificationError, match="no disturbance matrix"):
+        verify(no_e, df, window_s=None, wind=True)
+    calm = df.drop(columns=["wind_n", "wind_e", "wind_d"])
+    res = verify(_wind_model(), calm, window_s=None, hold="linear", rate_hz=None)
+    assert res.disturbances == [] and any("logs no wind" in n for n in res.notes)
+    with pytest.raises(IdentificationError, match="logs no wind"):
+        verify(_wind_model(), calm, window_s=None, wind=True)
+    with pytest.raises(IdentificationError, match="wind must be"):
+        verify(_wind_model(), df, wind="yes")

@@ -128,3 +128,27 @@ def test_time_window_option(setup):
                                  "--window", "0"])
     assert r.exit_code == 2 and "Traceback" not in r.output
     assert "window must be positive" in r.output and not (d / "w0.json").exists()
+
+
+def test_verify_gust_flight_with_and_without_wind(setup):
+    d = setup
+    args = ["identify", "--method", "verify", str(d / "MODEL.json"), str(d / "gust"), "--plots", str(d / "figs")]
+    on = CliRunner().invoke(cli, args + ["--report", str(d / "on.json")])
+    assert on.exit_code == 0, on.output
+    assert "disturbances used: u_wind, v_wind, w_wind" in on.output
+    off = CliRunner().invoke(cli, args + ["--no-wind", "--report", str(d / "off.json")])
+    assert off.exit_code == 0, off.output
+    assert "disturbances used: none" in off.output
+    import json
+
+    ron = json.loads((d / "on.json").read_text())["verifications"][0]
+    roff = json.loads((d / "off.json").read_text())["verifications"][0]
+    assert ron["disturbances"] == ["u_wind", "v_wind", "w_wind"] and roff["disturbances"] == []
+    # the physical E' is the truth here: the yaw rate's prediction improves clearly with the measured wind
+    assert ron["tic"]["r"] < 0.7 * roff["tic"]["r"], (ron["tic"], roff["tic"])
+
+
+def test_no_wind_is_for_verify(setup):
+    d = setup
+    r = CliRunner().invoke(cli, ["identify", str(d / "gust"), "--method", "time", "--no-wind"])
+    assert r.exit_code == 2 and "--no-wind is for --method verify" in r.output
