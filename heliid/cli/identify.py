@@ -44,7 +44,8 @@ def _fmt(v) -> str:
 @click.option("--free", default=None, help="Parameters to identify, comma-separated (default: the structure's).")
 @click.option("--params", "params_file", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Helicopter parameter file (TOML) for start values (default: the paper's helicopter).")
-@click.option("--w-max", type=float, default=40.0, show_default=True, help="Highest frequency of interest, rad/s.")
+@click.option("--w-max", type=float, default=None,
+              help="Highest frequency of interest, rad/s (default: the marked sweeps' top / 4/3, else 40).")
 @click.option("--w-min", type=float, default=None, help="Lowest frequency, rad/s (default: from the window rules).")
 @click.option("--no-reduce", is_flag=True, help="Skip the automatic structure reduction.")
 @click.option("--estimator", type=click.Choice(["auto", "H1", "instrument"]), default="auto", show_default=True,

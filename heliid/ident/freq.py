@@ -48,6 +48,13 @@ SWEEP_FLOOR_FACTOR = 2.0
 #: to 13 deg of false phase lead at 25-34 rad/s, 8.5 with a 1 s tail, 2.2 with 2 s, 1.9 with 4 s (noise-free
 #: simulator flight, tests/ident/test_sweep_records.py)
 SWEEP_TAIL_S = 2.0
+#: a pair's fit range ends at the highest marked sweep frequency (``f_max_hz``) of its input divided by this:
+#: an exponential sweep is fastest at its top, and there the windowed FRF carries the sweep-rate bias (a
+#: noise-free 6 Hz sweep with the record tail: +0.6 deg at 20-25 rad/s, +1.1 at 25-30, +2.3 at 30-35 on
+#: p/delta_lat), which the fit turned into a faster rotor (1/tau_mr +1.2 % over 6 flight pairs, 4 CR)
+SWEEP_CEILING_FACTOR = 4.0 / 3.0
+#: top of the FRF grid (rad/s) when no sweep marker gives its highest frequency
+DEFAULT_W_MAX_RAD_S = 40.0
 INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
 #: the excitation channel (logs_schema/channels.json, table ``excitation``) of each actuator input: the
 #: instrument of the joint input-output FRF estimate (heliid.ident.frf, ``instruments=``)
@@ -204,22 +211,39 @@ def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[st
         d = {"flight": src, "flight_index": k, "axis": seg.get("axis"), "t_start": float(seg["t_start"]),
              "t_end": t_end, "record_end": t_rec, "detected": bool(seg.get("detected", False)),
              "latency_compensated_s": lat}
-        if seg.get("f_min_hz") is not None:
-            d["f_min_hz"] = float(seg["f_min_hz"])
+        for key in ("f_min_hz", "f_max_hz"):
+            if seg.get(key) is not None:
+                d[key] = float(seg[key])
         desc.append(d)
     return records, desc
 
 
+def sweep_grid_top(desc: Sequence[dict], ceiling_factor: float | None = SWEEP_CEILING_FACTOR) -> float:
+    """Top of the FRF grid (rad/s): the highest marked sweep frequency (``f_max_hz``) of the records over
+    ``ceiling_factor``, else ``DEFAULT_W_MAX_RAD_S``. The shortest FRF window is 20 periods of it, so it
+    also keeps windows long where the sweep runs fastest (docs/identification-freq.md)."""
+    f_hi = [d["f_max_hz"] for d in desc if d.get("f_max_hz")]
+    if not f_hi or not ceiling_factor:
+        return DEFAULT_W_MAX_RAD_S
+    return 2 * math.pi * max(f_hi) / ceiling_factor
+
+
 def sweep_floor_ranges(desc: Sequence[dict], inputs: Sequence[str], outputs: Sequence[str],
-                       factor: float = SWEEP_FLOOR_FACTOR) -> dict[str, tuple[float, float]]:
-    """{"output/input": (w_min, inf)} from the sweep markers: each input's pairs start at ``factor`` times
-    the lowest ``f_min_hz`` (rad/s) of the sweeps of that input's axis; inputs without marked f_min: none."""
+                       factor: float = SWEEP_FLOOR_FACTOR,
+                       ceiling_factor: float | None = SWEEP_CEILING_FACTOR) -> dict[str, tuple[float, float]]:
+    """{"output/input": (w_min, w_max)} from the sweep markers: each input's pairs start at ``factor`` times
+    the lowest ``f_min_hz`` (rad/s) of the sweeps of that input's axis and end at the highest ``f_max_hz``
+    divided by ``ceiling_factor`` (None: no ceiling); without marked frequencies the bound is open."""
     out = {}
     for i in inputs:
-        f = [d["f_min_hz"] for d in desc if d.get("f_min_hz") and d.get("axis") == i.removeprefix("delta_")]
-        if f:
+        mine = [d for d in desc if d.get("axis") == i.removeprefix("delta_")]
+        f_lo = [d["f_min_hz"] for d in mine if d.get("f_min_hz")]
+        f_hi = [d["f_max_hz"] for d in mine if d.get("f_max_hz")]
+        w_lo = factor * 2 * math.pi * min(f_lo) if f_lo and factor else 0.0
+        w_hi = 2 * math.pi * max(f_hi) / ceiling_factor if f_hi and ceiling_factor else math.inf
+        if w_lo > 0 or math.isfinite(w_hi):
             for o in outputs:
-                out[f"{o}/{i}"] = (factor * 2 * math.pi * min(f), math.inf)
+                out[f"{o}/{i}"] = (w_lo, w_hi)
     return out
 
 
@@ -426,10 +450,11 @@ def _physical_linear(params, flights, segments):
 def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequence | None = None,
                   pairs: Sequence | None = None, free: Sequence[str] | None = None,
                   progress: Callable[[float], None] | None = None, *, outputs: Sequence[str] | None = None,
-                  w_min_rad_s: float | None = None, w_max_rad_s: float = 40.0, n_freq: int = 120,
+                  w_min_rad_s: float | None = None, w_max_rad_s: float | None = None, n_freq: int = 120,
                   reduce: bool = True, params=None, linear=None, truth: dict | None = None,
                   frf: FRF | None = None, ranges: dict[str, tuple[float, float]] | None = None,
-                  sweep_floor_factor: float | None = SWEEP_FLOOR_FACTOR, compensate_latency: bool = True,
+                  sweep_floor_factor: float | None = SWEEP_FLOOR_FACTOR,
+                  sweep_ceiling_factor: float | None = SWEEP_CEILING_FACTOR, compensate_latency: bool = True,
                   estimator: str = "auto", structure_floor: bool = True) -> FreqIdentResult:
     """Identify ``structure`` from the sweeps of ``flights`` (Flight objects or flight folders).
 
@@ -437,9 +462,13 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
         over at least a quarter of the grid). free : parameter names to identify (default: the
         structure's). params / linear : the physical prior (HelicopterParams / heliid.model LinearModel
         of the same reduction) for start values and fixed entries. frf : reuse FRFs computed before.
+    w_min_rad_s, w_max_rad_s, n_freq : the FRF grid; w_max None (default): :func:`sweep_grid_top`, the
+        marked sweeps' top frequency over ``sweep_ceiling_factor`` (40 rad/s without markers).
     ranges : {"output/input": (w_min, w_max)} fit ranges in rad/s (override the sweep floors).
     sweep_floor_factor : each pair is fitted from this multiple of its input's lowest marked sweep
-        frequency (None or 0: coherence alone decides). compensate_latency : see :func:`sweep_records`.
+        frequency (None or 0: coherence alone decides). sweep_ceiling_factor : and ends at its highest marked
+        sweep frequency divided by this (``SWEEP_CEILING_FACTOR``; None: the FRF grid's top).
+        compensate_latency : see :func:`sweep_records`.
     estimator : FRF estimator, "auto" (default: the instrument estimate where the flights log every input's
         excitation, ``exc_*``; H1 otherwise), "H1" or "instrument" (:func:`choose_estimator`).
     structure_floor : also start each pair at the structure's validity floor (``Structure.valid_from``:
@@ -469,13 +498,16 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
         records, desc = sweep_records(flights, segments, s.inputs, compensate_latency=compensate_latency)
         prog(0.02)
         _, refs, est_why = choose_estimator(records, s.inputs, estimator)
+        if w_max_rad_s is None:  # the sweeps' top over the ceiling factor: it also sets the shortest window
+            w_max_rad_s = sweep_grid_top(desc, sweep_ceiling_factor)
         frf = compute_frfs(records, s.inputs, outputs, w_min_rad_s=w_min_rad_s, w_max_rad_s=w_max_rad_s,
                            n_freq=n_freq, progress=lambda f: prog(0.02 + 0.18 * f), instruments=refs)
     prog(0.2)
-    floors = sweep_floor_ranges(desc, s.inputs, frf.outputs, sweep_floor_factor) if sweep_floor_factor else {}
+    floors = sweep_floor_ranges(desc, s.inputs, frf.outputs, sweep_floor_factor or 0.0, sweep_ceiling_factor)
     if structure_floor:  # the structure's own validity (paper9: no u, v), with the sweep floor: the higher
         for name, w_valid in s.valid_from.items():
-            floors[name] = (max(floors.get(name, (0.0, math.inf))[0], w_valid), math.inf)
+            lo, hi = floors.get(name, (0.0, math.inf))
+            floors[name] = (max(lo, w_valid), hi)
     fit_pairs = select_pairs(frf, pairs, ranges={**floors, **(ranges or {})})
     if pairs is None:
         excluded = set(DEFAULT_EXCLUDED_PAIRS.get(s.name, []))
@@ -495,6 +527,7 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
                                            "pairs": [p.name for p in fit_pairs], "w_min_rad_s": w_min_rad_s,
                                            "w_max_rad_s": w_max_rad_s, "n_freq": n_freq, "reduce": reduce,
                                            "fixed_unseen": unseen, "sweep_floor_factor": sweep_floor_factor,
+                                           "sweep_ceiling_factor": sweep_ceiling_factor,
                                            "structure_valid_from_rad_s": dict(s.valid_from) if structure_floor
                                            else {},
                                            "start_values": start,

@@ -76,3 +76,16 @@ def test_sweep_record_tail_stops_at_the_next_sweep():
     assert recs[2]["time"].iloc[-1] == pytest.approx(39.99)  # the flight's end
     with pytest.raises(IdentificationError, match="tail_s"):
         sweep_records([fl], tail_s=-1.0)
+
+
+def test_fit_range_ends_below_the_sweep_top():
+    from heliid.ident.freq import SWEEP_CEILING_FACTOR, sweep_floor_ranges
+
+    desc = [{"axis": "lat", "f_min_hz": 0.1, "f_max_hz": 6.0}, {"axis": "lat", "f_min_hz": 0.2, "f_max_hz": 4.0},
+            {"axis": "ped"}]
+    r = sweep_floor_ranges(desc, ["delta_lat", "delta_ped"], ["p"])
+    assert SWEEP_CEILING_FACTOR > 1.0
+    top = 2 * np.pi * 6.0 / SWEEP_CEILING_FACTOR
+    assert r == {"p/delta_lat": (pytest.approx(2 * 2 * np.pi * 0.1), pytest.approx(top))}
+    assert sweep_floor_ranges(desc, ["delta_lat"], ["p"], ceiling_factor=None)["p/delta_lat"][1] == np.inf
+    assert sweep_floor_ranges(desc, ["delta_lat"], ["p"], factor=0.0)["p/delta_lat"][0] == 0.0
