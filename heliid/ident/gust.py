@@ -539,6 +539,7 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
                                "cr": float(np.sqrt(max(cov[idx[e], idx[e]], 0.0)))}
             for e in active if isinstance(e[1], str)}
     dropped = {_name(states, e): held.pop(_name(states, e)) for e in free2 if _name(states, e) in held}
+    dropped.update({f"E[*,{nm}]": why for nm, why in collinear.items()})
     details = {"window_s": window_s, "samples": int(len(t)), "excitation": excitation,
                "series_actuators": dict(actuators or {}), "prefilter_hz": None if band is None else list(band),
                "second_order": {"terms": term_names, "candidates": [_name(states, e) for e in free2],
@@ -546,6 +547,27 @@ def fit_e_time(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence[str]
     if res is not None:
         details.update(iterations=res.iterations, noise_rms=np.sqrt(res.R).tolist())
     return _assemble("time", n, free, states, E_hold, held, values, cov_of, details)
+
+
+def _square_vif(tables: Sequence[pd.DataFrame], column: str) -> float:
+    """Variance inflation factor of ``column``^2 against ``column`` (and a constant) over the tables, both
+    detrended per flight and low-passed to 2 Hz (the anemometer's white noise is no variation)."""
+    from scipy import signal
+
+    xs, zs = [], []
+    for df in tables:
+        x = np.asarray(df[column], float)
+        z = x * x
+        dt = float(np.median(np.diff(np.asarray(df["time"], float))))
+        if 2.0 < 0.5 / dt and len(x) > 30:
+            sos = signal.butter(4, 2.0, fs=1 / dt, output="sos")
+            x, z = signal.sosfiltfilt(sos, x), signal.sosfiltfilt(sos, z)
+        xs.append(signal.detrend(x))
+        zs.append(signal.detrend(z))
+    x, z = np.concatenate(xs), np.concatenate(zs)
+    X = np.column_stack([np.ones(len(x)), x])
+    r = z - X @ np.linalg.lstsq(X, z, rcond=None)[0]
+    return float(np.var(z) / max(float(np.var(r)), 1e-300))
 
 
 VIF_MAX = 10.0  # largest variance inflation factor of a second-order term against its own components
@@ -575,7 +597,7 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
                     cr_max_percent: float = 50.0, excitation: dict[str, dict[str, Any]] | None = None,
                     bound_factor: float = 10.0, min_points: int = 5, conditioning: str = "known_b",
                     input_delay_s: Sequence[float] | None = None, instrument_lag: int = 0,
-                    actuators: dict | None = None) -> GustFit:
+                    actuators: dict | None = None, second_order: bool = True) -> GustFit:
     """Frequency-domain estimate of E' with A (and B) held: fit of wind-to-output FRFs.
 
     conditioning : how the controls' share of each output is removed before the wind's is fitted.
@@ -604,6 +626,16 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
         E' toward 0 where the wind's spectrum nears the noise floor). Measured: no gain on the simulator
         (26.8 against 26.5 %), worse on the synthetic test's weak u column (24 against 13 %), so off.
 
+    second_order : known_b only (default True; False = linear, the former method): the square of each
+        excited wind component as one more disturbance input, the square of its measured wind as one more
+        instrument, and a coefficient per measured row with a free entry (as :func:`fit_e_time`'s
+        ``second_order``): ``H_q = C (jw I - A)^-1 (E' H_r + E2 H_r2)``, E' the slope at zero wind. A linear
+        FRF of a curved response is the mean slope over the winds visited; the squared instrument separates
+        the curvature. Measured on the development seeds (31-34, 11-12; 3 designs each, against hover
+        ``linearize()``): 16.8/9.6/11.7, 20.2/12.4/14.2, 10.6/5.2/5.9 % -> 7.1/4.4/8.5, 8.1/5.0/9.0,
+        4.6/5.4/4.6 %, with E[r,v_wind^2] -0.060..-0.077 and E[r,u_wind^2] +0.064..+0.105 where the physical
+        model's second differences give -0.061 and +0.086.
+
     A wind component not excited (``excitation``) or with no output pair of at least ``min_points``
     coherent points (e.g. vertical wind in a horizontal fan test) is not identified: its entries are held
     at ``E_hold`` (the physical E', or 0) with NaN bounds. So is an entry whose own state is measured
@@ -617,8 +649,9 @@ def fit_e_frequency(A, B, C, D, tables: Sequence[pd.DataFrame], inputs: Sequence
     if conditioning == "known_b":
         return _fit_e_frequency_known_b(A, B, C, D, tables, inputs, outputs, states, free, w_min_rad_s, w_max_rad_s,
                                         coherence_min, n_freq, E_hold, eps_floor, cr_max_percent, excitation,
-                                        bound_factor, min_points, input_delay_s, instrument_lag, actuators)
-    from heliid.ident.frf import compute_frfs
+                                        bound_factor, min_points, input_delay_s, instrument_lag, actuators,
+                                        second_order)
+    from heliid.ident.frf import compute_frfs  # (miso: linear wind terms only, second_order is not used)
 
     A, C = np.atleast_2d(np.asarray(A, float)), np.atleast_2d(np.asarray(C, float))
     n = A.shape[0]
@@ -780,7 +813,7 @@ def remove_controls(tables: Sequence[pd.DataFrame], A, B, C, D, inputs: Sequence
 
 def _fit_e_frequency_known_b(A, B, C, D, tables, inputs, outputs, states, free, w_min_rad_s, w_max_rad_s,
                              coherence_min, n_freq, E_hold, eps_floor, cr_max_percent, excitation, bound_factor,
-                             min_points, input_delay_s, instrument_lag, actuators) -> GustFit:
+                             min_points, input_delay_s, instrument_lag, actuators, second_order=False) -> GustFit:
     """fit_e_frequency with the controls' share removed through the held A, B (instrumental variables)."""
     from heliid.ident.frf import compute_frfs
 
@@ -807,6 +840,24 @@ def _fit_e_frequency_known_b(A, B, C, D, tables, inputs, outputs, states, free, 
     if not inst_idx:
         inst_idx = [0, 1, 2]
     instruments = [meas[j] for j in inst_idx]
+    # second-order terms (opt-in): the square of each excited component as one more disturbance input, and
+    # the square of its measured wind as one more instrument (a linear instrument cannot separate them)
+    vifs = {f"{WIND_BODY[j]}^2": _square_vif(tables, meas[j]) for j in inst_idx} if second_order else {}
+    # the time method's collinearity check, before the instruments are chosen (a collinear instrument would
+    # still condition the linear ones)
+    sq = [j for j in inst_idx if vifs.get(f"{WIND_BODY[j]}^2", np.inf) <= VIF_MAX]
+    sq_dist = [f"{WIND_BODY[j]}^2" for j in sq]
+    collinear = {nm: (f"dropped: not separable from the slope (variance inflation {min(v, 1e6):.0f} > "
+                      f"{VIF_MAX:g} in the 2 Hz band)") for nm, v in vifs.items() if v > VIF_MAX}
+    if sq:
+        tables = [df.assign(**{f"{WIND_BODY[j]}^2": np.asarray(df[WIND_BODY[j]], float) ** 2 for j in sq},
+                            **{f"instrument_{meas[j]}^2": np.asarray(df[meas[j]], float) ** 2 for j in sq})
+                  for df in tables]
+        instruments = instruments + [f"instrument_{meas[j]}^2" for j in sq]
+    measured_rows = {i for i in range(n) if np.any(C[:, i] != 0)}
+    free2 = [(i, nm) for nm in sq_dist for i in sorted({e[0] for e in free if _name(states, e) not in held})
+             if i in measured_rows]
+
     qs = remove_controls(tables, A, B, C, D, inputs, outputs, input_delay_s, actuators=actuators)
     q_names = ["q_" + o for o in outputs]
     inst_names = [f"instrument_{j}" for j in range(len(instruments))]
@@ -823,7 +874,7 @@ def _fit_e_frequency_known_b(A, B, C, D, tables, inputs, outputs, states, free, 
                for nm, c in zip(inst_names, instruments)}) for q in qs]
     else:
         qs = [q.assign(**{nm: q[c] for nm, c in zip(inst_names, instruments)}) for q in qs]
-    frf = compute_frfs(qs, inst_names, q_names + list(WIND_BODY), w_min_rad_s=w_min_rad_s,
+    frf = compute_frfs(qs, inst_names, q_names + list(WIND_BODY) + sq_dist, w_min_rad_s=w_min_rad_s,
                        w_max_rad_s=w_max_rad_s, n_freq=n_freq)
     w = frf.freq_rad_s
     no, ni = len(outputs), len(instruments)
@@ -849,7 +900,8 @@ def _fit_e_frequency_known_b(A, B, C, D, tables, inputs, outputs, states, free, 
             held[_name(states, e)] = (f"held: not identified (no output with {min_points} points of coherence "
                                       f">= {coherence_min:g} for {WIND_BODY[e[1]]})")
     pts = [(o, k) for o in range(no) for k in range(ni) if n_ok[o, k] >= min_points]
-    used = {f"{outputs[o]}/{WIND_BODY[inst_idx[k]]}": int(n_ok[o, k]) for o, k in pts}
+    inst_label = [WIND_BODY[j] for j in inst_idx] + sq_dist
+    used = {f"{outputs[o]}/{inst_label[k]}": int(n_ok[o, k]) for o, k in pts}
     if not pts:
         for e in free:
             held.setdefault(_name(states, e), f"held: not identified (no output with {min_points} points of "
@@ -862,6 +914,7 @@ def _fit_e_frequency_known_b(A, B, C, D, tables, inputs, outputs, states, free, 
 
     def regressor(e):
         i, j = e
+        j = 3 + sq_dist.index(j) if isinstance(j, str) else j
         return np.concatenate([G[m_, o, i] * Hr[m_, j, k] for m_, o, k in sel])
 
     zr0 = np.r_[z.real, z.imag] / np.r_[sd, sd]
@@ -889,20 +942,30 @@ def _fit_e_frequency_known_b(A, B, C, D, tables, inputs, outputs, states, free, 
 
     values: dict[tuple[int, int], float] = {}
     cov_of: dict[tuple, float] = {}
+    kept: dict[str, Any] = {}
     if sel:
-        active, theta, cj, _ = _fit_with_holds(solve, free, held, states, cr_max_percent,
+        active, theta, cj, _ = _fit_with_holds(solve, free + free2, held, states, cr_max_percent,
                                                _bound(E_hold, bound_factor))
         for a, e in enumerate(active):
+            if isinstance(e[1], str):
+                kept[_name(states, e)] = {"state": states[e[0]], "term": e[1], "value": float(theta[a]),
+                                          "cr": float(np.sqrt(max(cj[a, a], 0.0)))}
+                continue
             values[e] = float(theta[a])
             for b, e2 in enumerate(active):
-                cov_of[(e, e2)] = float(cj[a, b])
+                if not isinstance(e2[1], str):
+                    cov_of[(e, e2)] = float(cj[a, b])
+    dropped = {_name(states, e): held.pop(_name(states, e)) for e in free2 if _name(states, e) in held}
+    dropped.update({f"E[*,{nm}]": why for nm, why in collinear.items()})
     details = {"conditioning": "known_b", "instruments": instruments, "instrument_lag": instrument_lag,
                "series_actuators": dict(actuators or {}),
                "points_used": used,
                "reduced_chi2": fit_info.get("chi2", 0.0) / max(fit_info.get("dof", 1), 1),
                "not_identified": _not_identified(free, states, held),
                "w_range_rad_s": [float(w[0]), float(w[-1])], "coherence_min": coherence_min,
-               "excitation": excitation}
+               "excitation": excitation,
+               "second_order": {"terms": sq_dist, "candidates": [_name(states, e) for e in free2], "kept": kept,
+                                "dropped": dropped, "vif": vifs}}
     return _assemble("frequency", n, free, states, E_hold, held, values, cov_of, details)
 
 
@@ -960,7 +1023,8 @@ def _fit_one(meth, model, C, D, tables, outs, free, window_s, delays, w_max_rad_
                           second_order=second_order)
     return fit_e_frequency(model.A, model.B, C, D, tables, model.inputs, outs, model.states, free,
                            w_max_rad_s=w_max_rad_s, E_hold=E_physical, excitation=excitation,
-                           cr_max_percent=cr_max_percent, input_delay_s=delays, actuators=actuators)
+                           cr_max_percent=cr_max_percent, input_delay_s=delays, actuators=actuators,
+                           second_order=bool(second_order))
 
 
 def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None,
@@ -987,7 +1051,8 @@ def identify_gust(model: Any, flights: Sequence[Any], holdout: Any | None = None
         conditioned on the controls); columns below them are held at ``E_physical`` (0 without it).
     cr_max_percent : entries with a larger CR bound are held (both methods).
     prefilter_hz : the time method's fit band (:func:`fit_e_time`; default a 0.1 Hz high-pass, None = off).
-    second_order : the time method's second-order wind terms (:func:`fit_e_time`; default on, False = off).
+    second_order : second-order wind terms in both methods (:func:`fit_e_time`, :func:`fit_e_frequency`;
+        default on, False = off; term names select the time method's terms, the frequency method takes squares).
     Held entries are listed per method in ``GustFit.held`` and summarised in ``notes``.
     The estimate written by :meth:`GustResult.apply` is the method with the lower held-out TIC (time if
     no holdout is given: its bounds are exact least-squares bounds).

@@ -359,12 +359,13 @@ def test_prefilter_bad_band_is_one_line_error(bad):
         prefilter([df], ["x"], bad)
 
 
-def _quadratic_gust_flight(seed, T=150.0, offset=0.0, wind_noise=0.05):
+def _quadratic_gust_flight(seed, T=150.0, offset=0.0, wind_noise=0.05, turbulence=0.3):
     """The synthetic closed loop with a curved wind response, p' = ... + E[p,v] v + K2 v^2 (known truth):
     the fan steps 0 <-> 3 m/s on top of a steady side wind ``offset`` (m/s), so a linear fit sees the slope
     at the flight's mean wind, not at zero wind."""
     rng, dt, t, exc, v_w, u_w = _fan_test_inputs(seed, T)
-    v_w = v_w + offset + 0.3 * sum(np.sin(2 * np.pi * f * t + rng.uniform(0, 6)) for f in np.geomspace(0.05, 1.5, 8))
+    v_w = v_w + offset + turbulence * sum(np.sin(2 * np.pi * f * t + rng.uniform(0, 6))
+                                          for f in np.geomspace(0.05, 1.5, 8))
     wb = np.column_stack([u_w, v_w, np.zeros_like(t)])
     Acl = A - B @ K
     Bcl = np.hstack([B, E, K2_COLUMN])
@@ -406,3 +407,26 @@ def test_second_order_terms_give_the_slope_at_zero_wind():
     assert only.details["second_order"]["terms"] == ["u_wind*v_wind"]
     with pytest.raises(IdentificationError, match="unknown second-order wind term"):
         fit_e_time(A, B, C, np.zeros((2, 1)), fl, INPUTS, OUTPUTS, STATES, FREE, second_order=["v^2"])
+
+
+def test_frequency_second_order_terms_and_the_collinearity_check():
+    """The frequency method with the squared wind as one more disturbance and instrument: E' at zero wind on
+    a curved response (turbulence at every fan level), and the squares dropped, not fitted, where the fan's
+    two levels make v_wind^2 a rescaled v_wind (variance inflation above VIF_MAX)."""
+    fl = [_quadratic_gust_flight(s, offset=1.0, turbulence=0.6) for s in (3, 4)]
+    lin = fit_e_frequency(A, B, C, np.zeros((2, 1)), fl, INPUTS, OUTPUTS, STATES, FREE, second_order=False)
+    fit = fit_e_frequency(A, B, C, np.zeros((2, 1)), fl, INPUTS, OUTPUTS, STATES, FREE)
+    assert relative_frobenius(lin.E, E) > 0.3  # the mean slope over the winds visited (measured 98 %)
+    assert relative_frobenius(fit.E, E) < 0.05, fit.E  # measured 1.8 %
+    assert abs(fit.E[1, 1] - E[1, 1]) < 3 * fit.cr[1, 1], (fit.E[1, 1], fit.cr[1, 1])
+    kept = fit.details["second_order"]["kept"]
+    assert abs(kept["E[p,v_wind^2]"]["value"] / K2_COLUMN[1, 0] - 1) < 0.05, kept
+    # the u fan has two levels and no turbulence of its own: u_wind^2 is collinear and is not an instrument
+    assert fit.details["second_order"]["vif"]["u_wind^2"] > 10 and "E[*,u_wind^2]" in fit.details["second_order"][
+        "dropped"]
+    # less turbulence: v_wind^2 collinear too, so the fit is the linear one
+    weak = [_quadratic_gust_flight(s, offset=1.0, turbulence=0.3) for s in (3, 4)]
+    f2 = fit_e_frequency(A, B, C, np.zeros((2, 1)), weak, INPUTS, OUTPUTS, STATES, FREE)
+    assert f2.details["second_order"]["terms"] == [] and f2.details["second_order"]["vif"]["v_wind^2"] > 10
+    np.testing.assert_allclose(f2.E, fit_e_frequency(A, B, C, np.zeros((2, 1)), weak, INPUTS, OUTPUTS, STATES, FREE,
+                                                     second_order=False).E)
