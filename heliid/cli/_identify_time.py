@@ -206,6 +206,10 @@ def run_gust(**opts: Any) -> None:
         rows = [[r["state"], r["wind"], f"{r['value']:.4g}", f"{r['cr']:.2g}", str(r.get("status", ""))]
                 for r in fit.table()]
         print_table(f"E' ({meth} method)", ["state", "wind", "value", "1-sigma", "status"], rows)
+        kept = (fit.details.get("second_order") or {}).get("kept") or {}
+        if kept:
+            console.print(f"{meth} method, second-order wind terms beside E' (E' is the slope at zero wind): "
+                          + ", ".join(f"{k} {v['value']:.3g} +- {v['cr']:.2g}" for k, v in kept.items()))
     if res.holdout:
         outs = res.holdout["none"].outputs
         print_table("held-out gust flight: TIC per output", ["E'", *outs],
