@@ -6,6 +6,7 @@ Targets (issue 5):
   2. Grey-box output error recovers k_beta, Lock number, k_lat, k_lon within 5 % and ge_scale within 10 %,
      truth inside 2 CR bounds; converges in < 60 s on 2 minutes of flight.
   3. Verification TIC of the identified 9-state model on doublet flights <= 0.25.
+E' is fitted with second-order wind terms (the default); the linear fits are printed as baselines.
 Baselines measured in the same run: E' = 0 and the physical E' for the held-out prediction, the
 physical (un-identified) model for verification, and a single nonlinear simulation of the grey-box
 flight for its timing.
@@ -13,7 +14,8 @@ flight for its timing.
 Run: python benchmarks/bench_ident_time.py   (about 12 minutes on a shared 2-core machine)
      python benchmarks/bench_ident_time.py --gust   (the E' part only, about 9 minutes: the baselines run too)
      python benchmarks/bench_ident_time.py --only greybox|verify|gust   (one part; comma-separated for several)
-     python benchmarks/bench_ident_time.py --only gust-seeds   (opt-in: the E' designs with seeds 31-34)
+     python benchmarks/bench_ident_time.py --only gust-seeds   (opt-in, about 15 minutes: the E' designs with the
+         development seeds 31-34 and the held-out seeds 51-58, counts "k of n within 15 %" per method)
 """
 
 from __future__ import annotations
@@ -93,6 +95,8 @@ def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep a
     runs = {"time": (fit_e_time, tabs, {"actuators": act}),
             "frequency": (fit_e_frequency, tabs, {"actuators": act}),
             # the time method before its prefilter (default PREFILTER_HZ, a 0.1 Hz high-pass): unfiltered signals
+            # the time method before its second-order wind terms (second_order=False): linear wind terms only
+            "time, linear wind terms": (fit_e_time, tabs, {"actuators": act, "second_order": False}),
             "time, unfiltered": (fit_e_time, tabs, {"actuators": act, "prefilter_hz": None}),
             "time, band 0.1-1.91 Hz": (fit_e_time, tabs, {"actuators": act, "prefilter_hz": (0.1, 12.0 / (2 * np.pi))}),
             "time, rates only": (fit_e_time, tabs, {"actuators": act, "outputs": ["p", "q", "r"]}),
@@ -100,9 +104,10 @@ def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep a
             # The last two rows are the methods as they were before (relative wind, no servos, MISO)
             "time, relative wind": (fit_e_time, rel, {"actuators": act}),
             "frequency, relative wind": (fit_e_frequency, rel, {"actuators": act}),
+            "frequency, linear wind terms": (fit_e_frequency, tabs, {"actuators": act, "second_order": False}),
             "frequency, no servos": (fit_e_frequency, tabs, {}),
             "time, rel. wind, no servos": (fit_e_time, rel, {"prefilter_hz": None}),
-            "frequency, MISO, rel., no servos": (fit_e_frequency, rel, {"conditioning": "miso"})}
+            "frequency, MISO, rel., no servos": (fit_e_frequency, rel, {"conditioning": "miso", "second_order": False})}
     for name, (fun, data, kw) in runs.items():
         t0 = time.perf_counter()
         outs = kw.pop("outputs", model.outputs)  # rates only: the frequency method's outputs
@@ -134,6 +139,16 @@ def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep a
               f"{fits['frequency, MISO, rel., no servos'].E[i, j]:+.4f})")
     print("    held-out gust flight (predicted without the servos), mean TIC over phi, theta, p, q, r, psi: "
           + ", ".join(f"{k} {v:.3f}" for k, v in tic.items()))
+    print("    time method's second-order terms kept: " + ", ".join(
+        f"{n} {v['value']:+.4f} +- {v['cr']:.4f}" for n, v in ft.details["second_order"]["kept"].items()))
+    # issue 5's verification (identify --method verify) of the gust-identified MODEL.json on the gust flight not
+    # used in the fit: the model driven by the measured body wind through E' (default) against controls only
+    fmt = lambda v: f"mean {v.tic_mean:.3f} (r {v.tic['r']:.3f}, p {v.tic['p']:.3f})"  # noqa: E731
+    for name, E in (("time", ft.E), ("frequency", ff.E)):
+        ident = dataclasses.replace(model, E=E, E_source="gust-identified")
+        on, off = verify(ident, hold, window_s=10.0), verify(ident, hold, window_s=10.0, wind=False)
+        print(f"    verify, {name} E' on the held-out gust flight (10 s windows, known servos), TIC with the measured "
+              f"wind {fmt(on)}; without it [baseline] {fmt(off)}")
     # E' depends on the operating point: the tail rotor and the speed flapping are nonlinear in side wind.
     # The same linearize() at a steady wind of half the fan peak shows what slope the gusts average over.
     E_mid = linearize(P, trim(P, height=5.0, wind_ned=(0.0, peak / 2, 0.0))).reduce("paper9").E
@@ -150,37 +165,53 @@ def bench_gust(model, E_true, peak: float, design: str = "steps across + sweep a
           f"{100 * relative_frobenius(ft.E, E_mean):.1f} %, frequency {100 * relative_frobenius(ff.E, E_mean):.1f} %")
 
 
-def bench_gust_seeds(model, E_true, pairs=((31, 32), (33, 34))) -> None:
-    """The three E' designs flown with other seeds: is the time method's default band robust to the weather?"""
+DEV_PAIRS = ((31, 32), (33, 34))  # seeds the E' methods were developed on (with the benchmark's 11-12)
+HELD_OUT_PAIRS = ((51, 52), (53, 54), (55, 56), (57, 58))  # never looked at while developing the second-order terms
+SEED_CELLS = ((3.0, "steps across + sweep along the nose"), (1.5, "steps across + sweep along the nose"),
+              (3.0, "two sweeps along the nose"))
+
+
+def bench_gust_seeds(model, E_true, sets=(("development", DEV_PAIRS), ("held-out", HELD_OUT_PAIRS))) -> None:
+    """The three E' designs flown with other seeds: are the methods robust to the weather? Development seeds
+    31-34 and held-out seeds 51-58 (not looked at during development), counted separately."""
     u0 = model.trim["u"]
     free = default_free(model.states, E_true)
     act = series_actuators(model)
-    rates = ["p", "q", "r"]
-    rr = [model.outputs.index(o) for o in rates]
-    print("\n[1c] E' designs with other seeds (300 s each, 3 m/s unless said; rel. Frobenius error vs hover "
-          "linearize(), target <= 15 %)")
-    for s1, s2 in pairs:
-        for peak, design in ((3.0, "steps across + sweep along the nose"), (1.5, "steps across + sweep along the nose"),
-                             (3.0, "two sweeps along the nose")):
-            (k1, d1), (k2, d2) = GUST_DESIGNS[design]
-            fl = [gust_flight(s1, 150.0, k1, d1, peak), gust_flight(s2, 150.0, k2, d2, peak)]
-            absolute = [body_wind(flight_table(f)) for f in fl]
-            ex = wind_excitation(absolute, model.inputs)
-            tabs = [t.assign(**{i: t[i] - u0[i] for i in model.inputs}) for t in absolute]
-            args = (model.A, model.B)
-            fits = {
-                "time unfiltered": fit_e_time(*args, model.C, model.D, tabs, model.inputs, model.outputs, model.states,
-                                              free, excitation=ex, actuators=act, prefilter_hz=None),
-                "time (default band)": fit_e_time(*args, model.C, model.D, tabs, model.inputs, model.outputs,
-                                                  model.states, free, excitation=ex, actuators=act),
-                "time, rates only": fit_e_time(*args, model.C[rr], model.D[rr], tabs, model.inputs, rates, model.states,
-                                               free, excitation=ex, actuators=act),
-                "frequency": fit_e_frequency(*args, model.C, model.D, tabs, model.inputs, model.outputs, model.states,
-                                             free, excitation=ex, actuators=act)}
-            wn = np.vstack([np.asarray(flight_table(f)[["wind_n", "wind_e"]]) for f in fl]).mean(axis=0)
-            print(f"    seeds {s1}-{s2}, {design}, {peak:g} m/s (mean wind N {wn[0]:+.2f}, E {wn[1]:+.2f} m/s): "
-                  + "; ".join(f"{k} {100 * relative_frobenius(f.E, E_true):.1f} % (E[r,v] {f.E[6, 1]:+.2f})"
-                              for k, f in fits.items()))
+    print("\n[1c] E' designs with other seeds (300 s each; rel. Frobenius error vs linearize() at the hover trim, "
+          "target <= 15 %); 'time' / 'frequency' = the defaults (second-order wind terms; time: 0.1 Hz "
+          "high-pass), 'linear' = the former defaults [baselines, same run]; second truth for diagnosis only: "
+          "linearize() at the flights' mean wind ('@mean')")
+    for label, pairs in sets:
+        ok: dict[str, list[bool]] = {"time": [], "time, linear [baseline]": [], "frequency": [],
+                                     "frequency, linear [baseline]": []}
+        t0 = time.perf_counter()
+        for s1, s2 in pairs:
+            for peak, design in SEED_CELLS:
+                (k1, d1), (k2, d2) = GUST_DESIGNS[design]
+                fl = [gust_flight(s1, 150.0, k1, d1, peak), gust_flight(s2, 150.0, k2, d2, peak)]
+                absolute = [body_wind(flight_table(f)) for f in fl]
+                ex = wind_excitation(absolute, model.inputs)
+                tabs = [t.assign(**{i: t[i] - u0[i] for i in model.inputs}) for t in absolute]
+                args = (model.A, model.B, model.C, model.D, tabs, model.inputs, model.outputs, model.states, free)
+                fits = {"time": fit_e_time(*args, excitation=ex, actuators=act),
+                        "time, linear [baseline]": fit_e_time(*args, excitation=ex, actuators=act, second_order=False),
+                        "frequency": fit_e_frequency(*args, excitation=ex, actuators=act),
+                        "frequency, linear [baseline]": fit_e_frequency(*args, excitation=ex, actuators=act,
+                                                                        second_order=False)}
+                wn = np.vstack([np.asarray(flight_table(f)[["wind_n", "wind_e", "wind_d"]]) for f in fl]).mean(axis=0)
+                E_mean = linearize(P, trim(P, height=5.0, wind_ned=tuple(wn))).reduce("paper9").E
+                for k, f in fits.items():
+                    ok[k].append(relative_frobenius(f.E, E_true) <= 0.15)
+                kept = fits["time"].details["second_order"]["kept"]
+                err = {k: (100 * relative_frobenius(f.E, E_true), 100 * relative_frobenius(f.E, E_mean)) for k, f in
+                       fits.items()}
+                print(f"    {label} seeds {s1}-{s2}, {design}, {peak:g} m/s (mean wind N {wn[0]:+.2f}, E {wn[1]:+.2f} "
+                      "m/s): " + "; ".join(f"{k} {err[k][0]:.1f} % (E[r,v] {f.E[6, 1]:+.2f}, @mean {err[k][1]:.1f} %)"
+                                           for k, f in fits.items())
+                      + f"; truth E[r,v] {E_true[6, 1]:+.2f}, @mean {E_mean[6, 1]:+.2f}; second-order terms kept: "
+                      + (", ".join(f"{n} {v['value']:+.3f}" for n, v in kept.items()) or "none"))
+        print(f"    {label} seeds ({len(ok['time'])} seed-design cells, {time.perf_counter() - t0:.0f} s): "
+              + ", ".join(f"{k} {sum(v)} of {len(v)} within 15 %" for k, v in ok.items()))
 
 
 def bench_gust_hover(peak: float = 1.5) -> None:
@@ -424,7 +455,7 @@ def main() -> None:
             bench_gust(model, lin9.E, peak)
         bench_gust(model, lin9.E, 3.0, "two sweeps along the nose")
         bench_gust_hover()
-    if "gust-seeds" in parts:  # opt-in (about 5 minutes): the E' designs with other seeds
+    if "gust-seeds" in parts:  # opt-in (about 15 minutes): the E' designs with other seeds, held-out seeds too
         bench_gust_seeds(model, lin9.E)
     if "greybox" in parts:
         bench_greybox()

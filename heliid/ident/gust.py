@@ -33,6 +33,10 @@ initial states are estimated, two ways:
     ``prefilter_hz``): the time-domain counterpart of a fit range, which leaves the linear model's
     relation unchanged and removes the quasi-static response at the fan's mean-wind operating point.
 
+Both methods also regress on the square of each excited wind component (``second_order``, default on:
+:func:`fit_e_time`, :func:`fit_e_frequency`), so that E' is the slope at zero wind, the hover derivative of
+``linearize()``, and not the mean slope over the 0-3 m/s a fan and the turbulence's mean wind visit.
+
 Which entries are free (:func:`default_free`): the non-zero pattern of the physical model's E'
 (``linearize``) when one is given; else every entry in the rows of states that are not pure kinematics.
 The kinematic rows (phi, theta, psi, yaw_int and positions) are structurally zero: the wind exerts no force
