@@ -424,6 +424,42 @@ def bench_verify(lin9, tp, n_sequences: int = 8) -> None:
         rows["identified, manoeuvres.doublet seq."].append([verify(ident, d, window_s=5.0).tic[o] for o in outs])
         rows["physical, manoeuvres.doublet seq."].append([verify(phys_s, d, outputs=outs, window_s=5.0).tic[o]
                                                           for o in outs])
+    # (c) the whole identified model of eq. 18: A, B by output error (above), E' from the gust-injection flights
+    # (1.5 m/s fan: side steps and a sweep along the nose, 300 s) with A, B held at those identified values;
+    # verified on the same doublet sequences flown with the anemometer logging the light turbulence, the
+    # model driven by the measured controls and the measured body wind (verify's default for a model with E')
+    from heliid.ident.gust import identify_gust
+
+    t0 = time.perf_counter()
+    gres = identify_gust(ident, [gust_flight(11, 150.0, "steps", 90.0, 1.5), gust_flight(12, 150.0, "sweep", 0.0, 1.5)],
+                         methods=("time",))
+    ident_e = gres.apply(ident)
+    e_rows = [ident_e.states.index(x) for x in lin9.states]  # the 9 states (the model also holds the tail servo)
+    phys_e = dataclasses.replace(phys_s, E=lin9.E, E_source="physical")
+    print(f"    (c) the same doublet sequences with the anemometer on; the identified model with E' from the gust "
+          f"flights (time method, A, B held at the identified values, {time.perf_counter() - t0:.0f} s; rel. "
+          f"Frobenius error against linearize() {100 * relative_frobenius(ident_e.E[e_rows], lin9.E):.1f} %), "
+          "driven by the measured wind as well")
+    for label in ("identified + E', measured wind", "identified + E', wind off", "physical + E', measured wind"):
+        rows[label] = []
+    for k in range(n_sequences):
+        man = doublet_sequence()
+        dw = dataclasses.replace(wind.dryden(w20_m_s=LIGHT_W20, height_m=5.0, duration_s=man.duration_s,
+                                             seed=60 + k), anemometer=True)
+        d = simulate(P, man, seed=50 + k, wind=dw).to_flight()
+        vw = verify(ident_e, d, window_s=5.0)
+        assert vw.disturbances, "the measured wind was not used"
+        rows["identified + E', measured wind"].append([vw.tic[o] for o in outs])
+        rows["identified + E', wind off"].append([verify(ident_e, d, window_s=5.0, wind=False).tic[o] for o in outs])
+        rows["physical + E', measured wind"].append([verify(phys_e, d, outputs=outs, window_s=5.0).tic[o]
+                                                     for o in outs])
+    for k, axis in enumerate(("lat", "lon", "ped")):  # the single-axis doublets of (a), anemometer on
+        dw = dataclasses.replace(wind.dryden(w20_m_s=LIGHT_W20, height_m=5.0, duration_s=15.0, seed=40 + k),
+                                 anemometer=True)
+        d = simulate(P, manoeuvres.doublet(axis, duration_s=15.0), seed=30 + k, wind=dw).to_flight()
+        vw, vp = verify(ident_e, d, window_s=5.0), verify(phys_e, d, outputs=outs, window_s=5.0)
+        print(f"      single {axis} doublet (5 s windows), identified + E', measured wind: {fmt(vw)} | max "
+              f"{max(vw.tic.values()):.3f} (target <= 0.25); physical + E': max {max(vp.tic.values()):.3f}")
     for name, r in rows.items():
         r = np.array(r)
         label = f"{name:36s}" + ("" if "whole" in name else " (5 s windows)")
