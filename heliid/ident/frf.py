@@ -301,7 +301,15 @@ def _prepare(pieces: list[np.ndarray], dt: float, w_max: float) -> tuple[list[np
     return out, dt * q
 
 
-def _window_spectra(pieces, dtd, T_w, w, n_in, dtype=np.float32):
+def _held_ends(x: np.ndarray, n: int, dtd: float) -> np.ndarray:
+    """``x`` with ``n`` samples before and after it holding its first and last 0.5 s means: the trim the
+    record starts and ends in, continued (records that end in trim: sweeps with their tail)."""
+    m = max(1, min(len(x) // 4, int(round(0.5 / dtd))))
+    return np.concatenate([np.repeat(x[:m].mean(axis=0, keepdims=True), n, axis=0), x,
+                           np.repeat(x[-m:].mean(axis=0, keepdims=True), n, axis=0)])
+
+
+def _window_spectra(pieces, dtd, T_w, w, n_in, dtype=np.float32, hold_ends: bool = False):
     """Averaged spectra for one window length on the grid w (rad/s); the first ``n_in`` channels are the
     rows of the cross spectra (the inputs, and the instruments after them when there are any).
 
@@ -310,6 +318,10 @@ def _window_spectra(pieces, dtd, T_w, w, n_in, dtype=np.float32):
     window's own transform (X(w) of x - m is X(w) - m H(w)), so frames are copied once. The product runs
     in ``dtype`` (float32 by default: records are detrended first, and its relative rounding, ~1e-7 to
     1e-5 on the FRFs, is far below any random error); the averages are always float64.
+    hold_ends : frame each record continued by half a window of its own trim at both ends
+        (:func:`_held_ends`), so its first and last seconds, where a sweep has its lowest and highest
+        frequencies, sit in the middle of some window and not only under the taper of the outer ones; the
+        independent averages (n_eff) count the record's own samples only.
     Returns gxz [f, in, all] (inputs x every channel), gzz [f, all] (auto spectra), n_windows, n_eff.
     """
     L = int(round(T_w / dtd))
@@ -318,6 +330,8 @@ def _window_spectra(pieces, dtd, T_w, w, n_in, dtype=np.float32):
     for x in pieces:
         if len(x) < L:
             continue
+        if hold_ends:
+            x = _held_ends(x, L // 2, dtd)
         v = np.lib.stride_tricks.sliding_window_view(x, L, axis=0)[::step]  # (K, ch, L) view
         frames.append(v.astype(dtype, order="C"))
     if not frames:
@@ -423,6 +437,7 @@ def compute_frfs(
     progress=None,
     precision: str = "single",
     instruments: Sequence[str] | None = None,
+    hold_ends: bool = False,
 ) -> FRF:
     """Composite, conditioned FRFs of every output to every input.
 
@@ -434,6 +449,16 @@ def compute_frfs(
     w_min_rad_s : lowest frequency of the grid; default 2 pi / longest window.
     w_max_rad_s : highest frequency of interest (sets the shortest window: 20 periods).
     windows_s : window lengths (s); default ``n_windows`` lengths from :func:`window_lengths`.
+    hold_ends : the records start and end in trim (sweeps with a tail, heliid.ident.freq.sweep_records):
+        each is framed as if its trim went on for half a window before and after it (:func:`_held_ends`),
+        so no part of it is seen only under the taper of the outer windows. A chirp has its top frequencies
+        at the record's end: there the two longest windows of noise-free 6 Hz sweeps (all four axes) were
+        0.13-0.25 dB / 0.85-1.2 deg off at 20-28 rad/s without it, within 0.01 dB / 0.03 deg with it
+        (tests/ident/test_sweep_records.py). Not the default of ``identify_freq``: over 6 benchmark
+        flight pairs it did not make the identified parameters more accurate (biases moved by <= 0.25 %
+        either way) while the bounds shrank: the mean share within 2 CR fell 92 -> 85 % (the benchmark's
+        own pair rose 62 -> 75 %; docs/identification-freq.md). Not for records cut out of a stationary
+        signal (a gap also splits a record; its pieces get held ends too).
     keep_windows : also return each window length's FRF in ``meta["windows"]`` (as FRF objects).
     precision : "single" (default, fast: the windowed DFT product in float32, FRFs within ~1e-5 relative of
         "double") or "double".
@@ -494,7 +519,7 @@ def compute_frfs(
     n_in = len(inputs)
     per_window = []
     for k, T_w in enumerate(windows_s):
-        res = _window_spectra(pieces, dtd, float(T_w), w, n_in + n_ref, dtype)
+        res = _window_spectra(pieces, dtd, float(T_w), w, n_in + n_ref, dtype, hold_ends)
         if res is None:
             continue
         gxz, gzz, K, n_eff = res

@@ -89,3 +89,27 @@ def test_fit_range_ends_below_the_sweep_top():
     assert r == {"p/delta_lat": (pytest.approx(2 * 2 * np.pi * 0.1), pytest.approx(top))}
     assert sweep_floor_ranges(desc, ["delta_lat"], ["p"], ceiling_factor=None)["p/delta_lat"][1] == np.inf
     assert sweep_floor_ranges(desc, ["delta_lat"], ["p"], factor=0.0)["p/delta_lat"][0] == 0.0
+
+
+def test_held_ends_put_the_sweep_top_inside_the_long_windows(quiet_sweep_flight):
+    """compute_frfs(hold_ends=True): a record that ends in trim is framed as if the trim went on, so the
+    long windows see the sweep's last, fastest cycles in their middle and not only under their taper."""
+    from heliid.ident.freq import sweep_records
+    from heliid.ident.frf import compute_frfs
+
+    flight, lin = quiet_sweep_flight
+    recs, _ = sweep_records([flight])
+    A, B = lin.A, lin.B
+    err = {}
+    for hold in (False, True):
+        frf = compute_frfs(recs, ["delta_lat"], ["p"], w_max_rad_s=28.3, hold_ends=hold, keep_windows=True)
+        w = frf.freq_rad_s
+        x = np.linalg.solve(1j * w[:, None, None] * np.eye(A.shape[0])[None] - A[None],
+                            np.broadcast_to(B[:, [lin.inputs.index("delta_lat")]], (len(w), A.shape[0], 1))
+                            .astype(complex))
+        truth = x[:, lin.states.index("p"), 0] * np.exp(-0.5j * w / 200.0)
+        m = (w >= 15.0) & (w <= 28.3)
+        longest = frf.meta["windows"][-1]
+        assert longest.meta["window_s"] == max(frf.meta["windows_s"])
+        err[hold] = float(np.max(np.abs(np.degrees(np.angle(longest.response[m, 0, 0] / truth[m])))))
+    assert err[False] > 1.2 and err[True] < 0.8, err
