@@ -501,6 +501,7 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
         if w_max_rad_s is None:  # the sweeps' top over the ceiling factor: it also sets the shortest window
             w_max_rad_s = sweep_grid_top(desc, sweep_ceiling_factor)
         frf = compute_frfs(records, s.inputs, outputs, w_min_rad_s=w_min_rad_s, w_max_rad_s=w_max_rad_s,
+                           hold_ends=True,  # the records start at their sweep and end in trim (SWEEP_TAIL_S)
                            n_freq=n_freq, progress=lambda f: prog(0.02 + 0.18 * f), instruments=refs)
     prog(0.2)
     floors = sweep_floor_ranges(desc, s.inputs, frf.outputs, sweep_floor_factor or 0.0, sweep_ceiling_factor)

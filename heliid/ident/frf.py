@@ -454,10 +454,9 @@ def compute_frfs(
         so no part of it is seen only under the taper of the outer windows. A chirp has its top frequencies
         at the record's end: there the two longest windows of noise-free 6 Hz sweeps (all four axes) were
         0.13-0.25 dB / 0.85-1.2 deg off at 20-28 rad/s without it, within 0.01 dB / 0.03 deg with it
-        (tests/ident/test_sweep_records.py). Not the default of ``identify_freq``: over 6 benchmark
-        flight pairs it did not make the identified parameters more accurate (biases moved by <= 0.25 %
-        either way) while the bounds shrank: the mean share within 2 CR fell 92 -> 85 % (the benchmark's
-        own pair rose 62 -> 75 %; docs/identification-freq.md). Not for records cut out of a stationary
+        (tests/ident/test_sweep_records.py). ``identify_freq`` uses it: on a noise-free flight its paper9
+        fit then recovers the 2.5 ms command-hold delays to 0.03 ms (1.6-1.7 ms without) and the rotor
+        terms to 0.4 % (0.8 %). Not for records cut out of a stationary
         signal (a gap also splits a record; its pieces get held ends too).
     keep_windows : also return each window length's FRF in ``meta["windows"]`` (as FRF objects).
     precision : "single" (default, fast: the windowed DFT product in float32, FRFs within ~1e-5 relative of

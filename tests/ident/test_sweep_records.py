@@ -113,3 +113,30 @@ def test_held_ends_put_the_sweep_top_inside_the_long_windows(quiet_sweep_flight)
         assert longest.meta["window_s"] == max(frf.meta["windows_s"])
         err[hold] = float(np.max(np.abs(np.degrees(np.angle(longest.response[m, 0, 0] / truth[m])))))
     assert err[False] > 1.2 and err[True] < 0.8, err
+
+
+def test_noise_free_pipeline_recovers_the_command_hold_delay():
+    """identify_freq on a noise-free, still-air flight of all four sweeps, started from a perturbed prior:
+    the equivalent delays are the
+    200 Hz command hold's half sample (tests/model/test_simulator_vs_linearization.py: the simulator is
+    linearize() x exp(-j w T/2)), and the rotor terms are within 1 % of linearize()."""
+    from heliid.ident.freq import identify_freq
+    from heliid.ident.structures import get_structure
+    from heliid.model import HelicopterParams, linearize, trim
+    from heliid.sim import simulate
+    from heliid.sim.manoeuvres import tischler_sweep
+    from heliid.sim.sensors import SensorConfig
+
+    params = HelicopterParams.paper()
+    lin = linearize(params, trim(params, height=5.0))
+    man = tischler_sweep(axis="all", f_min_hz=0.08, f_max_hz=6.0, duration_s=110.0)
+    flight = simulate(params, man, seed=1, sensors=SensorConfig(noise=False)).to_flight()
+    truth = {q.name: q.value for q in get_structure("paper9", linear=lin, params=params).params}
+    prior = params.replace(k_beta=params.k_beta * 1.4, lock_number=params.lock_number * 1.25,
+                           k_lat=params.k_lat * 0.85, k_lon=params.k_lon * 1.1)  # start 10-40 % off
+    res = identify_freq([flight], "paper9", params=prior, linear=linearize(prior, trim(prior, height=5.0)))
+    rows = {r["name"]: r for r in res.model.parameters}
+    for tau in ("tau_lat", "tau_lon"):
+        assert rows[tau]["value"] == pytest.approx(0.0025, abs=2e-4), (tau, rows[tau]["value"])
+    for name in ("L_b", "M_a", "inv_tau", "B_lat", "A_lon"):
+        assert rows[name]["value"] == pytest.approx(truth[name], rel=0.01), (name, rows[name]["value"], truth[name])
