@@ -185,7 +185,7 @@ def accuracy():
     return out
 
 
-def scatter(n_rep: int):
+def scatter(n_rep: int, seed0: int = 101):
     """Bias and scatter against the CR bound of the pipeline itself: ``identify_freq`` exactly as in the
     accuracy run (perturbed prior, defaults, structure reduction) on n_rep independent flight pairs (new
     turbulence and noise seeds). Per parameter, over the flights where it stayed free: bias, std, mean CR,
@@ -206,7 +206,7 @@ def scatter(n_rep: int):
     pairs = []
     for rep in range(n_rep):
         fl = []
-        for seed in (101 + 2 * rep, 102 + 2 * rep):
+        for seed in (seed0 + 2 * rep, seed0 + 1 + 2 * rep):
             wind = W.dryden(w20_m_s=1.5, height_m=5.0, duration_s=man.duration_s + 1.0, seed=seed)
             fl.append(simulate(params, man, wind=wind, seed=seed, dt=1e-3).to_flight())
         pairs.append(fl)
@@ -327,10 +327,13 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="frequency-domain identification benchmark (issue 4)")
     ap.add_argument("--scatter", type=int, default=0, metavar="N",
                     help="also identify N independent flight pairs: bias and scatter vs the CR bound")
+    ap.add_argument("--scatter-seed", type=int, default=101, metavar="S",
+                    help="first seed of the scatter flights (pairs S, S+1; S+2, S+3; ...)")
     ap.add_argument("--only", choices=["speed", "accuracy", "scatter"], default=None,
                     help="run one part only (scatter needs --scatter N)")
     args = ap.parse_args()
     print("command: python benchmarks/bench_ident_freq.py" + (f" --scatter {args.scatter}" if args.scatter else "")
+          + (f" --scatter-seed {args.scatter_seed}" if args.scatter_seed != 101 else "")
           + (f" --only {args.only}" if args.only else ""), flush=True)
     if args.only in (None, "speed"):
         speed()
@@ -341,4 +344,4 @@ if __name__ == "__main__":
             print(f"accuracy benchmark on the simulator failed: {type(exc).__name__}: {exc}", file=sys.stderr)
             raise
     if args.scatter and args.only in (None, "scatter"):
-        scatter(args.scatter)
+        scatter(args.scatter, args.scatter_seed)

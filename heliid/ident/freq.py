@@ -53,6 +53,12 @@ SWEEP_TAIL_S = 2.0
 #: noise-free 6 Hz sweep with the record tail: +0.6 deg at 20-25 rad/s, +1.1 at 25-30, +2.3 at 30-35 on
 #: p/delta_lat), which the fit turned into a faster rotor (1/tau_mr +1.2 % over 6 flight pairs, 4 CR)
 SWEEP_CEILING_FACTOR = 4.0 / 3.0
+#: the shortest FRF window in periods of the grid's top, for sweep records (the window rules' minimum is 20):
+#: a sweep passes its top frequencies fast, and windows of 20 periods carried a measurable bias there and at
+#: their own low end (noise-free 6 Hz sweep: +0.9 deg at 20-28 rad/s, -0.33 dB at 1-2.5 rad/s); the paper9
+#: (b) share over 6 flight pairs was 85 / 94 / 96 / 98 % at 20 / 30 / 40 / 60 periods, 81 -> 95 % at 20 -> 40
+#: on 8 held-out pairs (docs/identification-freq.md); the records too short for it get 20
+SWEEP_PERIODS_SHORTEST = 40.0
 #: top of the FRF grid (rad/s) when no sweep marker gives its highest frequency
 DEFAULT_W_MAX_RAD_S = 40.0
 INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
@@ -220,7 +226,7 @@ def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[st
 
 def sweep_grid_top(desc: Sequence[dict], ceiling_factor: float | None = SWEEP_CEILING_FACTOR) -> float:
     """Top of the FRF grid (rad/s): the highest marked sweep frequency (``f_max_hz``) of the records over
-    ``ceiling_factor``, else ``DEFAULT_W_MAX_RAD_S``. The shortest FRF window is 20 periods of it, so it
+    ``ceiling_factor``, else ``DEFAULT_W_MAX_RAD_S``. The shortest FRF window is a number of periods of it, so it
     also keeps windows long where the sweep runs fastest (docs/identification-freq.md)."""
     f_hi = [d["f_max_hz"] for d in desc if d.get("f_max_hz")]
     if not f_hi or not ceiling_factor:
@@ -502,6 +508,7 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
             w_max_rad_s = sweep_grid_top(desc, sweep_ceiling_factor)
         frf = compute_frfs(records, s.inputs, outputs, w_min_rad_s=w_min_rad_s, w_max_rad_s=w_max_rad_s,
                            hold_ends=True,  # the records start at their sweep and end in trim (SWEEP_TAIL_S)
+                           periods_shortest=SWEEP_PERIODS_SHORTEST,
                            n_freq=n_freq, progress=lambda f: prog(0.02 + 0.18 * f), instruments=refs)
     prog(0.2)
     floors = sweep_floor_ranges(desc, s.inputs, frf.outputs, sweep_floor_factor or 0.0, sweep_ceiling_factor)

@@ -52,19 +52,25 @@ ESTIMATORS = ("H1", "instrument")
 
 
 # ----------------------------------------------------------------------------------------------- rules
-def window_lengths(record_lengths_s: Sequence[float], w_max_rad_s: float, n: int = 5) -> np.ndarray:
+def window_lengths(record_lengths_s: Sequence[float], w_max_rad_s: float, n: int = 5,
+                   periods_shortest: float = PERIODS_SHORTEST) -> np.ndarray:
     """Window lengths (s) following the window rules, log-spaced from shortest to longest.
 
-    longest <= min(max(T_record)/2, T_total/5); shortest >= 20 periods of ``w_max_rad_s``.
+    longest <= min(max(T_record)/2, T_total/5); shortest = ``periods_shortest`` (>= 20, the rule's
+    minimum) periods of ``w_max_rad_s``.
     """
+    if not periods_shortest >= PERIODS_SHORTEST:
+        raise IdentificationError(f"periods_shortest must be >= {PERIODS_SHORTEST} (window rules), got "
+                                  f"{periods_shortest}")
     recs = np.asarray(record_lengths_s, dtype=float)
     t_total = float(recs.sum())
     t_long = min(float(recs.max()) / 2.0, t_total / MIN_AVERAGES)
-    t_short = PERIODS_SHORTEST * 2.0 * np.pi / w_max_rad_s
+    t_short = periods_shortest * 2.0 * np.pi / w_max_rad_s
     if t_short > t_long:
         raise IdentificationError(
             f"records too short: {t_total:.1f} s in total ({recs.max():.1f} s longest) allow windows up to "
-            f"{t_long:.1f} s, but 20 periods of the highest frequency {w_max_rad_s:.3g} rad/s need {t_short:.1f} s"
+            f"{t_long:.1f} s, but {periods_shortest:g} periods of the highest frequency {w_max_rad_s:.3g} rad/s "
+            f"need {t_short:.1f} s"
         )
     if n == 1:
         return np.array([t_long])
@@ -438,6 +444,7 @@ def compute_frfs(
     precision: str = "single",
     instruments: Sequence[str] | None = None,
     hold_ends: bool = False,
+    periods_shortest: float = PERIODS_SHORTEST,
 ) -> FRF:
     """Composite, conditioned FRFs of every output to every input.
 
@@ -447,7 +454,7 @@ def compute_frfs(
     inputs, outputs : channel names. With more than one input the responses are conditioned
         (H = Gxx^-1 Gxy): each is the response to that input with the others' correlated part removed.
     w_min_rad_s : lowest frequency of the grid; default 2 pi / longest window.
-    w_max_rad_s : highest frequency of interest (sets the shortest window: 20 periods).
+    w_max_rad_s : highest frequency of interest (sets the shortest window: ``periods_shortest`` periods).
     windows_s : window lengths (s); default ``n_windows`` lengths from :func:`window_lengths`.
     hold_ends : the records start and end in trim (sweeps with a tail, heliid.ident.freq.sweep_records):
         each is framed as if its trim went on for half a window before and after it (:func:`_held_ends`),
@@ -458,6 +465,8 @@ def compute_frfs(
         fit then recovers the 2.5 ms command-hold delays to 0.03 ms (1.6-1.7 ms without) and the rotor
         terms to 0.4 % (0.8 %). Not for records cut out of a stationary
         signal (a gap also splits a record; its pieces get held ends too).
+    periods_shortest : the shortest default window in periods of ``w_max_rad_s`` (>= 20, the rules'
+        minimum); when the records are too short for it, the minimum 20 is used and ``meta`` says so.
     keep_windows : also return each window length's FRF in ``meta["windows"]`` (as FRF objects).
     precision : "single" (default, fast: the windowed DFT product in float32, FRFs within ~1e-5 relative of
         "double") or "double".
@@ -492,8 +501,16 @@ def compute_frfs(
     lengths = [len(p) * dt for p in pieces]
     t_total = float(sum(lengths))
     t_long = min(max(lengths) / 2.0, t_total / MIN_AVERAGES)
+    periods_used = None
     if windows_s is None:
-        windows_s = window_lengths(lengths, w_max_rad_s, n_windows)
+        try:
+            windows_s = window_lengths(lengths, w_max_rad_s, n_windows, periods_shortest)
+            periods_used = float(periods_shortest)
+        except IdentificationError:
+            if periods_shortest <= PERIODS_SHORTEST:
+                raise
+            windows_s = window_lengths(lengths, w_max_rad_s, n_windows)  # the rules' minimum
+            periods_used = float(PERIODS_SHORTEST)
     else:
         windows_s = np.sort(np.asarray(windows_s, dtype=float))
         for T_w in windows_s:
@@ -566,6 +583,7 @@ def compute_frfs(
     gyy = sum(m[:, None] * p["gyy"] for m, p in zip(wm, per_window)) / wm_sum[:, None]
     meta = {
         "windows_s": [p["T"] for p in per_window],
+        "periods_shortest": periods_used,  # None: windows given
         "n_windows_per_length": [int(p["K"]) for p in per_window],
         "effective_averages": [float(p["n_eff"]) for p in per_window],
         "overlap": OVERLAP,

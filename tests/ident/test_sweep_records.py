@@ -140,3 +140,23 @@ def test_noise_free_pipeline_recovers_the_command_hold_delay():
         assert rows[tau]["value"] == pytest.approx(0.0025, abs=2e-4), (tau, rows[tau]["value"])
     for name in ("L_b", "M_a", "inv_tau", "B_lat", "A_lon"):
         assert rows[name]["value"] == pytest.approx(truth[name], rel=0.01), (name, rows[name]["value"], truth[name])
+
+
+def test_shortest_window_periods_and_fallback():
+    from heliid.ident.frf import PERIODS_SHORTEST, compute_frfs, window_lengths
+
+    w_top = 28.3
+    assert window_lengths([120.0, 120.0], w_top, periods_shortest=40)[0] == pytest.approx(40 * 2 * np.pi / w_top)
+    assert window_lengths([120.0, 120.0], w_top)[0] == pytest.approx(PERIODS_SHORTEST * 2 * np.pi / w_top)
+    with pytest.raises(IdentificationError, match="periods_shortest"):
+        window_lengths([120.0], w_top, periods_shortest=10)
+    # records long enough for 20 periods but not for 40: the rules' minimum is used, and meta says so
+    import pandas as pd
+
+    rng = np.random.default_rng(0)
+    t = np.arange(0, 60, 0.01)  # windows up to min(60/2, 60/5) = 12 s: 20 periods of 12 rad/s fit, 40 do not
+    x = rng.standard_normal(t.size)
+    rec = pd.DataFrame({"time": t, "u": x, "y": np.convolve(x, [0.5, 0.3], mode="same")})
+    frf = compute_frfs([rec], ["u"], ["y"], w_max_rad_s=12.0, periods_shortest=40)
+    assert frf.meta["periods_shortest"] == PERIODS_SHORTEST
+    assert frf.meta["windows_s"][0] == pytest.approx(PERIODS_SHORTEST * 2 * np.pi / 12.0)
