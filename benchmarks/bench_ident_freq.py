@@ -1,6 +1,7 @@
 """Frequency-domain identification: accuracy on simulator sweeps and speed against a plain scipy baseline.
 
-Run: ``python benchmarks/bench_ident_freq.py [--scatter N]`` (prints every figure; nothing is asserted).
+Run: ``python benchmarks/bench_ident_freq.py [--scatter N [--scatter-seed S]] [--only speed|accuracy|scatter]``
+(prints every figure; nothing is asserted).
 
 Accuracy (issue 4): simulator flights of all four axes (Tischler sweeps, BaselineStabilizer engaged, the
 simulator's default sensor noise, light Dryden turbulence), ``paper9`` and ``hover`` identified with a
