@@ -51,7 +51,8 @@ SWEEP_TAIL_S = 2.0
 #: a pair's fit range ends at the highest marked sweep frequency (``f_max_hz``) of its input divided by this:
 #: an exponential sweep is fastest at its top, and there the windowed FRF carries the sweep-rate bias (a
 #: noise-free 6 Hz sweep with the record tail: +0.6 deg at 20-25 rad/s, +1.1 at 25-30, +2.3 at 30-35 on
-#: p/delta_lat), which the fit turned into a faster rotor (1/tau_mr +1.2 % over 6 flight pairs, 4 CR)
+#: p/delta_lat), which the fit turned into a faster rotor (1/tau_mr +1.2 % over 6 flight pairs, 3.6 times
+#: their scatter)
 SWEEP_CEILING_FACTOR = 4.0 / 3.0
 #: the shortest FRF window in periods of the grid's top, for sweep records (the window rules' minimum is 20):
 #: a sweep passes its top frequencies fast, and windows of 20 periods carried a measurable bias there and at
@@ -228,10 +229,14 @@ def sweep_grid_top(desc: Sequence[dict], ceiling_factor: float | None = SWEEP_CE
     """Top of the FRF grid (rad/s): the highest marked sweep frequency (``f_max_hz``) of the records over
     ``ceiling_factor``, else ``DEFAULT_W_MAX_RAD_S``. The shortest FRF window is a number of periods of it, so it
     also keeps windows long where the sweep runs fastest (docs/identification-freq.md)."""
+    top = _sweep_ceiling(desc, ceiling_factor)
+    return top if math.isfinite(top) else DEFAULT_W_MAX_RAD_S
+
+
+def _sweep_ceiling(desc: Sequence[dict], ceiling_factor: float | None) -> float:
+    """2 pi max(f_max_hz) / ceiling_factor over the records ``desc`` (rad/s); inf without markers or factor."""
     f_hi = [d["f_max_hz"] for d in desc if d.get("f_max_hz")]
-    if not f_hi or not ceiling_factor:
-        return DEFAULT_W_MAX_RAD_S
-    return 2 * math.pi * max(f_hi) / ceiling_factor
+    return 2 * math.pi * max(f_hi) / ceiling_factor if f_hi and ceiling_factor else math.inf
 
 
 def sweep_floor_ranges(desc: Sequence[dict], inputs: Sequence[str], outputs: Sequence[str],
@@ -244,9 +249,8 @@ def sweep_floor_ranges(desc: Sequence[dict], inputs: Sequence[str], outputs: Seq
     for i in inputs:
         mine = [d for d in desc if d.get("axis") == i.removeprefix("delta_")]
         f_lo = [d["f_min_hz"] for d in mine if d.get("f_min_hz")]
-        f_hi = [d["f_max_hz"] for d in mine if d.get("f_max_hz")]
         w_lo = factor * 2 * math.pi * min(f_lo) if f_lo and factor else 0.0
-        w_hi = 2 * math.pi * max(f_hi) / ceiling_factor if f_hi and ceiling_factor else math.inf
+        w_hi = _sweep_ceiling(mine, ceiling_factor)
         if w_lo > 0 or math.isfinite(w_hi):
             for o in outputs:
                 out[f"{o}/{i}"] = (w_lo, w_hi)

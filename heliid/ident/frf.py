@@ -462,9 +462,9 @@ def compute_frfs(
         at the record's end: there the two longest windows of noise-free 6 Hz sweeps (all four axes) were
         0.13-0.25 dB / 0.85-1.2 deg off at 20-28 rad/s without it, within 0.01 dB / 0.03 deg with it
         (tests/ident/test_sweep_records.py). ``identify_freq`` uses it: on a noise-free flight its paper9
-        fit then recovers the 2.5 ms command-hold delays to 0.03 ms (1.6-1.7 ms without) and the rotor
-        terms to 0.4 % (0.8 %). Not for records cut out of a stationary
-        signal (a gap also splits a record; its pieces get held ends too).
+        fit recovers the 2.5 ms command-hold delays to 0.05 ms and the rotor terms to 0.4 % (without held
+        ends, 20-period windows: 1.6-1.7 ms, 0.8 %). Not for records cut out of a stationary signal (a gap
+        also splits a record; its pieces get held ends too).
     periods_shortest : the shortest default window in periods of ``w_max_rad_s`` (>= 20, the rules'
         minimum); when the records are too short for it, the minimum 20 is used and ``meta`` says so.
     keep_windows : also return each window length's FRF in ``meta["windows"]`` (as FRF objects).
