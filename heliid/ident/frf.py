@@ -41,7 +41,7 @@ from scipy import signal
 from heliid._io import atomic_write_bytes, atomic_write_json
 from heliid.errors import ArtifactError, DataQualityWarning, IdentificationError
 
-__all__ = ["FRF", "compute_frfs", "window_lengths", "frequency_grid", "load_frf", "COHERENCE_MIN", "ESTIMATORS"]
+__all__ = ["FRF", "compute_frfs", "composite_weights", "window_lengths", "frequency_grid", "load_frf", "COHERENCE_MIN", "ESTIMATORS"]
 
 OVERLAP = 0.8
 MIN_AVERAGES = 5
@@ -430,6 +430,26 @@ def _condition_instrument(gxz, gzz, n_in, n_ref, n_eff):
             np.real(np.diagonal(guu, axis1=1, axis2=2)), gyy)
 
 
+def composite_weights(per_window: Sequence[dict], w: np.ndarray) -> np.ndarray:
+    """Weights [window, freq, out, in] of each window length's estimate in the composite FRF.
+
+    per_window : one dict per window length with ``T`` (s), ``H`` [freq, out, in], ``eps`` (normalized
+    random error, same shape) and ``usable`` [freq] (the window holds a period). The composite averages the
+    complex estimates, so each weighs by the inverse of *its* variance, eps^2 |H|^2 (absolute), not eps^2
+    alone: eps = sqrt(1 - gamma^2) / (|gamma| sqrt(2 n_d)) falls as the window's own |H| estimate rises, so
+    1 / eps^2 gave more weight to whichever window's estimate came out larger, a magnitude bias toward the
+    high side. eps is clipped at 1e-4 (noise-free records: equal weights). Below ``LOW_BINS`` frequency bins a
+    window's estimate is biased by leakage where the response varies fast (integrators: attitude outputs);
+    there it only counts where no longer window reaches.
+    """
+    mags = np.stack([np.abs(p["H"]) for p in per_window])
+    scale = mags.mean(axis=0)  # |H| relative to the windows' mean: scale-free, and a zero response is no inf
+    mags = np.maximum(np.where(scale > 0, mags / np.where(scale > 0, scale, 1.0), 1.0), 1e-6)
+    return np.stack([np.where(p["usable"][:, None, None], 1.0 / (np.maximum(p["eps"], 1e-4) * m) ** 2, 0.0)
+                     * np.where(w >= LOW_BINS * 2 * np.pi / p["T"], 1.0, 1e-6)[:, None, None]
+                     for p, m in zip(per_window, mags)])
+
+
 def compute_frfs(
     records,
     inputs: Sequence[str],
@@ -565,12 +585,7 @@ def compute_frfs(
             progress((k + 1) / len(windows_s))
     if not per_window:
         raise IdentificationError("no window fits in any record")
-    # composite: inverse-variance weights per point (eps clipped to avoid infinite weights)
-    # Below LOW_BINS frequency bins a window's estimate is biased by leakage where the response varies
-    # fast (integrators: attitude outputs); there it only counts where no longer window reaches.
-    wts = np.stack([np.where(p["usable"][:, None, None], 1.0 / np.maximum(p["eps"], 1e-4) ** 2, 0.0)
-                    * np.where(w >= LOW_BINS * 2 * np.pi / p["T"], 1.0, 1e-6)[:, None, None]
-                    for p in per_window])
+    wts = composite_weights(per_window, w)
     wsum = wts.sum(axis=0)
     wsum_safe = np.where(wsum > 0, wsum, 1.0)
     H = sum(wt * p["H"] for wt, p in zip(wts, per_window)) / wsum_safe

@@ -559,9 +559,14 @@ TIES = {"inv_tau": (("F", "a_s", "a_s", -1.0), ("F", "b_s", "b_s", -1.0))}
 INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
 
 
-#: tolerance of a structure's validity floor: a fifth of the issue's FRF-match target (1 dB, 5 deg)
-VALIDITY_TOL_DB = 0.2
-VALIDITY_TOL_DEG = 1.0
+#: tolerance of a structure's validity floor (dB, deg): the structure's own error, at the truth, left inside
+#: the fit range becomes parameter bias. Measured by fitting paper9 to the exact full-linearization FRF of the
+#: paper's helicopter (tests/ident/test_freq.py::test_paper9_fit_to_the_exact_response_has_no_structural_bias):
+#: 0.2 dB / 1 deg (a fifth of the issue's FRF-match target, the former value) left inv_tau +0.47 %, B_lat +0.43 %,
+#: A_lon +0.59 %, 1.1-1.6 of their CR bounds on the benchmark flights; 0.1 / 0.5: +0.23, +0.24, +0.34 %;
+#: 0.05 / 0.25: +0.11, +0.14, +0.20 %, with the bounds no wider (docs/identification-freq.md)
+VALIDITY_TOL_DB = 0.05
+VALIDITY_TOL_DEG = 0.25
 
 
 def validity_floors(s: Structure, linear, tol_db: float = VALIDITY_TOL_DB, tol_deg: float = VALIDITY_TOL_DEG,

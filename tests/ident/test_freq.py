@@ -193,7 +193,8 @@ def test_instrument_estimate_is_the_default_on_flights_that_log_the_excitation(i
     assert st["frf_estimator"] == "instrument" and res.frf.meta["estimator"] == "instrument"
     assert st["frf_instruments"] == [INSTRUMENTS[u] for u in res.frf.inputs]
     floors = st["structure_valid_from_rad_s"]
-    assert 1.0 < floors["p/delta_lat"] < 5.0 and "r/delta_ped" not in floors  # the yaw loop needs no u, v
+    # the yaw loop needs u, v only near the hover speed modes (~0.35 rad/s), below the sweeps
+    assert 1.0 < floors["p/delta_lat"] < 5.0 and floors.get("r/delta_ped", 0.0) < 0.5
     for name, (lo, _) in st["fit_ranges_rad_s"].items():
         assert lo >= floors.get(name, 0.0) * 0.999, name
     # without the excitation channels: H1 (auto), or a one-line error when the instrument is demanded
@@ -208,3 +209,35 @@ def test_instrument_estimate_is_the_default_on_flights_that_log_the_excitation(i
     assert choose_estimator(recs, ["delta_lat"])[:2] == ("instrument", ["exc_lat"])
     with pytest.raises(IdentificationError, match="estimator must be"):
         choose_estimator(recs, ["delta_lat"], "H2")
+
+
+def test_paper9_fit_to_the_exact_response_has_no_structural_bias():
+    """paper9 fitted to the exact response of the full linearization (python-control, with the command
+    hold's half-sample delay), from the benchmark's perturbed prior: what is left is the structure's own
+    error inside its validity range (no u, v). With the validity tolerance at 0.05 dB / 0.25 deg the rotor
+    and control terms come within 0.25 % of the truth (measured <= 0.20 %); at the former 0.2 dB / 1 deg
+    A_lon was +0.59 % and inv_tau +0.47 %, 1.1-1.6 of their CR bounds on the benchmark's noisy flights."""
+    import control
+
+    from heliid.ident.frf import frequency_grid
+    from heliid.model import HelicopterParams, linearize, trim
+
+    p = HelicopterParams.paper()
+    lin = linearize(p, trim(p, height=5.0))
+    prior = p.replace(k_beta=p.k_beta * 1.4, lock_number=p.lock_number * 1.25, k_lat=p.k_lat * 0.85,
+                      k_lon=p.k_lon * 1.1)
+    prior_lin = linearize(prior, trim(prior, height=5.0))
+    truth = {q.name: q.value for q in paper9(linear=lin, params=p).params}
+    w = frequency_grid(1.0, 28.3, 120)
+    inputs, outputs = ["delta_lat", "delta_lon", "delta_ped", "delta_col"], ["p", "q", "r"]
+    rows = [lin.states.index(o) for o in outputs]
+    C = np.eye(len(lin.states))[rows]
+    full = control.ss(lin.A, lin.B, C, np.zeros((len(rows), len(inputs))))
+    T = np.transpose(control.frequency_response(full, w).complex, (2, 0, 1)) * np.exp(-1j * w * 2.5e-3)[:, None, None]
+    exact = FRF(w, T, np.full(T.shape, 0.99), np.full(T.shape, 0.01), inputs, outputs)
+    res = identify_freq([], "paper9", params=prior, linear=prior_lin, frf=exact, sweep_floor_factor=None,
+                        reduce=False, pairs=["p/delta_lat", "p/delta_lon", "q/delta_lon", "r/delta_ped"])
+    vals = res.fit.values
+    for name in ROTOR + ("B_a", "N_servo"):
+        err = (vals[name] - truth[name]) / abs(truth[name])
+        assert abs(err) < 2.5e-3, (name, err)

@@ -269,3 +269,32 @@ def test_instrument_errors():
         compute_frfs(df, ["u"], ["y"], instruments=["nope"], w_max_rad_s=10.0)
     with pytest.raises(IdentificationError, match="instrument cross-spectral matrix singular"):
         compute_frfs(df, ["u", "u2"], ["y"], instruments=["r", "r"], w_max_rad_s=10.0, precision="double")
+
+
+def test_composite_weights_are_inverse_absolute_variance():
+    """Monte Carlo with known truth H = 1: five window lengths estimate it with circular complex noise of
+    known absolute spread, and each window's normalized random error behaves like the estimator's,
+    eps = sigma / |H_hat| (it falls as the window's own estimate comes out larger). The composite with
+    :func:`composite_weights` (1 / (eps^2 |H_hat|^2)) has no magnitude bias; weighting by 1 / eps^2 alone, the
+    former rule, leans toward whichever window came out larger (+1.8 % here)."""
+    from heliid.ident.frf import composite_weights
+
+    rng = np.random.default_rng(3)
+    n = 40000
+    w = np.full(n, 10.0)
+    sigmas = [0.10, 0.14, 0.18, 0.22, 0.26]
+    windows = []
+    for k, sg in enumerate(sigmas):
+        H = (1.0 + sg / np.sqrt(2) * (rng.standard_normal(n) + 1j * rng.standard_normal(n)))[:, None, None]
+        windows.append({"T": 10.0 * (k + 1), "H": H, "eps": sg / np.abs(H), "usable": np.ones(n, bool)})
+
+    def composite(wts):
+        return sum(wt * p["H"] for wt, p in zip(wts, windows)) / wts.sum(axis=0)
+
+    c = composite(composite_weights(windows, w)).ravel()
+    se = np.std(np.log(np.abs(c))) / np.sqrt(n)
+    assert abs(np.mean(np.log(np.abs(c)))) < 4 * se, (np.mean(np.log(np.abs(c))), se)
+    assert abs(np.mean(np.angle(c))) < 4 * np.std(np.angle(c)) / np.sqrt(n)
+    relative = np.stack([np.broadcast_to(1.0 / p["eps"] ** 2, p["H"].shape) for p in windows])
+    bias_rel = np.mean(np.log(np.abs(composite(relative).ravel())))
+    assert bias_rel > 20 * se, (bias_rel, se)  # the former rule: biased high, the check can fail

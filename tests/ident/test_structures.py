@@ -74,8 +74,9 @@ def test_paper9_reproduces_linear_model_and_parameter_map():
 
 def test_paper9_validity_floor_against_python_control():
     """paper9 built from the full linearization declares, per pair, where its missing u, v stop mattering: at
-    and above the floor the structure is within 0.2 dB / 1 deg of the full model, just below it is not
-    (full-model response from python-control, the structure's from its own state space with the servos)."""
+    and above the floor the structure is within tolerance of the full model, just below it is not
+    (full-model response from python-control, the structure's from its own state space with the servos).
+    The tolerance is VALIDITY_TOL_DB / VALIDITY_TOL_DEG (0.05 dB / 0.25 deg)."""
     import control
 
     from heliid.ident.structures import VALIDITY_TOL_DB, VALIDITY_TOL_DEG, validity_floors
@@ -105,7 +106,8 @@ def test_paper9_validity_floor_against_python_control():
             ok = ((np.abs(L.real) * 20 / np.log(10) <= VALIDITY_TOL_DB)
                   & (np.abs(np.degrees(L.imag)) <= VALIDITY_TOL_DEG))
             assert ok.all() if inside else not ok.any(), (pair, ww, L)
-    assert "r/delta_ped" not in s.valid_from  # the yaw loop does not need u, v
+    # the yaw loop needs u, v only near the hover speed modes (~0.35 rad/s), below any sweep's fit range
+    assert s.valid_from.get("r/delta_ped", 0.0) < 0.5
 
 
 def test_hover_export_parameter_map_covers_accelerometer_rows():
