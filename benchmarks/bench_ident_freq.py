@@ -13,8 +13,11 @@ B_lat = A[b_s, servo_lat] (the lateral servo is a known unit-DC-gain actuator in
 yaw damping), N_servo = A[r, servo_ped] (the tail servo is a hidden known-dynamics state inside the gyro
 loop), N_col = A[r, servo_col]). These are *not* the residualized ``reduce("paper9")`` entries: reduce folds
 the tail servo into equivalent yaw derivatives. Delays (tau_*) have no linearize() truth.
-FRF truth = the full 23-state linearization (servos, gyro loop, translation, heave); the structure's own
-floor (its truth-parameter response vs the full model) is printed beside the identified model's error.
+FRF truth = the full 23-state linearization (servos, gyro loop, translation, heave) times the command hold's
+half-period delay, exp(-j w T/2) at the controller rate (200 Hz: 2.5 ms), which is what the simulator's
+small-signal response equals (tests/model/test_simulator_vs_linearization.py); the identified delays tau_*
+are that hold. The structure's own floor (its truth-parameter response, with the hold, vs the truth) is
+printed beside the identified model's error.
 Speed: FRFs (5 windows, 4 inputs x 9 outputs, 20 min at 200 Hz) and the 9-state fit with CR statistics,
 each against a straightforward scipy.signal.csd + scipy.optimize.least_squares baseline run here.
 FRF estimator: the pipeline's default, the instrument (joint input-output) estimate with the excitation the
@@ -24,12 +27,13 @@ the validity floor) are printed as baselines from the same flights.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
 import numpy as np
 import pandas as pd
-from scipy import optimize, signal
+from scipy import optimize, signal, stats
 
 from heliid.ident.fit import fit_statespace, select_pairs
 from heliid.ident.freq import identify_freq
@@ -128,11 +132,16 @@ def accuracy_one(name, params, flights, lin, prior, prior_lin, reduce=True, labe
           + (f"; misses {', '.join(misses)}" if misses else ""))
     w = res.frf.freq_rad_s
     T_id = res.fit.response(w)
-    T_true = _full_response(lin, res.frf.outputs, w)
+    # the simulator's small-signal response is linearize() times its command hold, exp(-j w T / 2) with T the
+    # controller period (tests/model/test_simulator_vs_linearization.py): that product is the truth's FRF
+    rate_hz = float(flights[0].meta["controller"]["rate_hz"])
+    hold = np.exp(-0.5j * w / rate_hz)[:, None, None]
+    T_true = _full_response(lin, res.frf.outputs, w) * hold
     rows = [truth_s.outputs.index(o) for o in res.frf.outputs]
     T_floor = truth_s.with_values({q.name: 0.0 for q in truth_s.params if q.delay_of}).frequency_response(
-        w, outputs=rows)
-    print("  FRF match vs the full linearization where coherence >= 0.8 (identified | structure at truth);")
+        w, outputs=rows) * hold
+    print(f"  FRF match vs the full linearization times the {rate_hz:.0f} Hz command hold (half a period: "
+          f"{500.0 / rate_hz:.1f} ms), where coherence >= 0.8 (identified | structure at truth);")
     print("  'all': every such point of the pair, 'fit range': those inside the pair's fit range [w_min, w_max]")
     worst = {"all": [0.0, 0.0], "fit range": [0.0, 0.0]}
     for p in res.fit.pairs:
@@ -214,7 +223,7 @@ def scatter(n_rep: int, seed0: int = 101):
     for name in ("paper9", "hover"):
         truth = {q.name: q.value for q in get_structure(name, linear=lin, params=params).params}
         rows: dict[str, list[tuple[float, float]]] = {}
-        Js, shares = [], []
+        Js, shares, pooled = [], [], [0, 0]
         for fl in pairs:
             res = identify_freq(fl, name, params=prior, linear=prior_lin)
             Js.append(res.fit.J_ave)
@@ -225,10 +234,19 @@ def scatter(n_rep: int, seed0: int = 101):
                     n_all += 1
                     n_in += abs(r["value"] - truth[r["name"]]) <= 2 * r["cr"]
             shares.append(100.0 * n_in / max(n_all, 1))
+            pooled[0] += n_in
+            pooled[1] += n_all
         print(f"-- scatter {name}: the pipeline on {n_rep} independent flight pairs, "
               f"J_ave {min(Js):.1f}-{max(Js):.1f}; target (b) share per flight pair: "
               + ", ".join(f"{x:.0f} %" for x in shares)
               + f" (mean {np.mean(shares):.0f} %)")
+        k = round(pooled[1] / max(n_rep, 1))
+        need = math.ceil(0.9 * k - 1e-9)
+        p_run = stats.binom.sf(need - 1, k, 0.9545)  # unbiased estimates, exact Gaussian bounds
+        print(f"  pooled over the {n_rep} pairs: the truth within 2 CR for {pooled[0]} of {pooled[1]} parameter "
+              f"estimates ({100.0 * pooled[0] / max(pooled[1], 1):.1f} %; Gaussian 2-sigma coverage 95.4 %). With "
+              f"{k} parameters a run reaches 90 % only with {need} of {k} inside, which unbiased estimates with "
+              f"exact bounds do in {100 * p_run:.0f} % of runs")
         print("  parameter     truth      mean   bias %   std %  mean CR %  std/CR  bias/std  in 2 CR  free in")
         for n, vc in rows.items():
             v, c = np.array(vc).T
