@@ -136,7 +136,17 @@ def identify(flights, method, structure, out, segments, pairs, free, params_file
     if res.physical:
         print_table("physical parameters", ["name", "value", "1-sigma", "unit"],
                     [[k, f"{v['value']:.5g}", f"{v['sigma']:.3g}", v["unit"]] for k, v in res.physical.items()])
-    unseen = res.model.extra["provenance"]["settings"].get("fixed_unseen") or []
+    settings = res.model.extra["provenance"]["settings"]
+    valid = {p.name: settings.get("structure_valid_from_rad_s", {}).get(p.name) for p in res.fit.pairs}
+    valid = {k: v for k, v in valid.items() if v}
+    if valid:  # say why a fit range starts where it does: the structure's omitted dynamics matter below
+        from heliid.ident.structures import VALIDITY_TOL_DB, VALIDITY_TOL_DEG
+
+        console.print(f"{res.model.structure} stays within {VALIDITY_TOL_DB} dB / {VALIDITY_TOL_DEG} deg of the "
+                      "full physical model it was built from (what it omits matters below) from: "
+                      + ", ".join(f"{k} {v:.2f}" for k, v in valid.items()) + " rad/s; each fit range starts at "
+                      "the higher of that and twice its input's lowest sweep frequency")
+    unseen = settings.get("fixed_unseen") or []
     if unseen:
         console.print(f"kept at prior values (no fitted pair responds to them): {', '.join(unseen)}")
     dropped = [e for e in res.log if e.get("dropped")]

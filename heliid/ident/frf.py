@@ -41,7 +41,8 @@ from scipy import signal
 from heliid._io import atomic_write_bytes, atomic_write_json
 from heliid.errors import ArtifactError, DataQualityWarning, IdentificationError
 
-__all__ = ["FRF", "compute_frfs", "composite_weights", "window_lengths", "frequency_grid", "load_frf", "COHERENCE_MIN", "ESTIMATORS"]
+__all__ = ["FRF", "compute_frfs", "composite_weights", "window_lengths", "frequency_grid", "load_frf", "COHERENCE_MIN",
+           "ESTIMATORS"]
 
 OVERLAP = 0.8
 MIN_AVERAGES = 5

@@ -44,6 +44,10 @@ def test_identify_writes_model_tables_and_figures(flights, tmp_path):
     J = m.extra["fit"]["cost"]
     assert J and all(k in r.output for k in J) and "J_ave" in r.output
     prov = m.extra["provenance"]
+    # why the fit ranges start where they do: paper9's validity floors (no u, v) are printed per fitted pair
+    out_flat = " ".join(r.output.split())
+    valid = prov["settings"]["structure_valid_from_rad_s"]
+    assert "stays within" in out_flat and f"p/delta_lat {valid['p/delta_lat']:.2f}" in out_flat
     assert prov["flights"] == [str(sweep.resolve())]
     assert prov["settings"]["frf_estimator"] == "instrument"  # the simulator logs the excitation: auto takes it
     assert [s["axis"] for s in prov["segments"]] == ["lat", "lon", "ped", "col"]
