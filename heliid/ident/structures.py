@@ -702,6 +702,11 @@ def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: 
         ("B_lat", "G", "b_s", "delta_lat", True, False, "1/s", "k_lat / tau_mr, eqs. 13, 15"),
         ("A_lon", "G", "a_s", "delta_lon", True, False, "1/s", "k_lon / tau_mr, eqs. 13, 15"),
         ("N_col", "G", "r", "delta_col", True, True, "1/s^2", "torque coupling, eq. 9"),
+        # eq. 9 linearized at the trim flapping b_s0 (set by the tail rotor's side force, k_beta, the Lock number):
+        # Y_col = dT/d(delta_col) sin(b_s0) / m, L_col = dT/d(delta_col) l_hg sin(b_s0) / Jx (T from eq. 8).
+        # Free (see the end of hover)
+        ("L_col", "G", "p", "delta_col", True, True, "1/s^2", "roll moment per collective, T l_hg sin b_s, eq. 9"),
+        ("Y_col", "G", "v", "delta_col", True, True, "m/s^2", "lateral force per collective, T sin b_s, eqs. 8-9"),
         ("N_v", "F", "r", "v", True, True, "1/(m s)", "weathercock stability (tail rotor), eq. 12"),
         ("N_w", "F", "r", "w", False, True, "1/(m s)", "yaw per heave velocity (torque)"),
         ("A_u", "F", "a_s", "u", False, True, "rad s/m", "speed flapping (ERRATA eq. 13)"),
@@ -717,6 +722,13 @@ def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: 
                "hover model with translational velocities (Mettler-style rotor-fuselage coupling)",
                ties=ties, skip=skip)
     s = _with_specific_force(s)
+    # the collective couplings into the fitted roll and lateral-force pairs (p/delta_col, ay/delta_col) are free:
+    # taken fixed from a prior's linearization (the benchmark's, k_beta and Lock number off by 40 and 25 %) they
+    # were 23 % low, and the fit to the EXACT response of the full linearization put the misfit into tau_col
+    # (5.07 ms against the 2.5 ms command hold), N_col +1.7 %, inv_tau +1.5 %, B_a -1.3 %, M_a +0.7 %, Z_w -3.9 %;
+    # identified: tau_col 2.44 ms, those terms within 0.3 % (tests/ident/test_hover_heave.py). Dropped by the
+    # reduction, they go to that prior, not to 0.
+    s = replace(s, params=[replace(q, prior=q.value) if q.name in ("L_col", "Y_col") else q for q in s.params])
     act = {k: v for k, v in _actuators(params, inputs_in_series, actuators).items() if k in inputs_in_series}
     return replace(s, actuators=act, hidden=tuple(hidden))
 

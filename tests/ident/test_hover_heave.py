@@ -1,0 +1,105 @@
+"""The ``hover`` structure's collective axis against an oracle with known truth: the EXACT frequency response of
+the full 23-state linearization (python-control), times the simulator's 2.5 ms command hold, fitted from the
+benchmark's perturbed prior (k_beta +40 %, Lock number +25 %, k_lat -15 %, k_lon +10 %).
+
+The prior's linearization fills every entry the structure does not identify. The collective's couplings into
+the fitted roll and lateral-force pairs, L_col = dT/d(delta_col) l_hg sin(b_s0) / Jx and Y_col = dT/d(delta_col)
+sin(b_s0) / m (eq. 9 at the trim flapping b_s0), come out 23 % low from that prior; held fixed there, the fit put
+the misfit into the collective delay (5.1 ms, the hold is 2.5), N_col (+1.7 %) and the rotor terms (inv_tau
++1.5 %, M_a +0.7 %), the biases the simulator flights showed. Identified, they leave the hold and the terms
+within a few tenths of a percent.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from heliid.ident.freq import identify_freq
+from heliid.ident.frf import FRF, frequency_grid
+from heliid.ident.structures import SPECIFIC_FORCE, get_structure
+
+INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
+OUTPUTS = ["p", "q", "r", "ax", "ay", "az"]
+#: the pairs and fit ranges (rad/s) the pipeline chose on the benchmark's simulator flights (seeds 1, 2)
+RANGES = {"p/delta_lat": (1.04, 28.27), "p/delta_lon": (3.76, 19.59), "p/delta_col": (7.15, 28.27),
+          "q/delta_lon": (1.04, 28.27), "r/delta_ped": (1.04, 28.27), "r/delta_col": (2.61, 28.27),
+          "ax/delta_lon": (2.61, 24.64), "ay/delta_lat": (8.59, 25.80), "ay/delta_col": (4.32, 28.27),
+          "az/delta_col": (1.89, 28.27)}
+#: the free set the structure reduction kept on those flights; the speed derivatives it dropped are held at the
+#: truth here, so that what is measured is the effect of the collective couplings alone
+FREE = ["X_u", "X_a", "Y_b", "Z_w", "Z_col", "L_b", "M_a", "inv_tau", "B_a", "B_lat", "A_lon", "N_col", "N_r",
+        "N_servo", "tau_col"]
+HOLD_S = 2.5e-3  # half the 200 Hz controller period (tests/model/test_simulator_vs_linearization.py)
+
+
+@pytest.fixture(scope="module")
+def oracle():
+    import control
+
+    from heliid.model import HelicopterParams, linearize, trim
+
+    p = HelicopterParams.paper()
+    lin = linearize(p, trim(p, height=5.0))
+    prior = p.replace(k_beta=p.k_beta * 1.4, lock_number=p.lock_number * 1.25, k_lat=p.k_lat * 0.85,
+                      k_lon=p.k_lon * 1.1)
+    prior_lin = linearize(prior, trim(prior, height=5.0))
+    w = frequency_grid(0.2, 28.27, 120)
+    # outputs: rates, and the specific force at the CG = the u, v, w rows without their gravity columns
+    A, B = np.asarray(lin.A), np.asarray(lin.B)
+    C = np.zeros((len(OUTPUTS), A.shape[0]))
+    D = np.zeros((len(OUTPUTS), B.shape[1]))
+    for j, o in enumerate(OUTPUTS):
+        if o in SPECIFIC_FORCE:
+            k = lin.states.index(SPECIFIC_FORCE[o])
+            C[j], D[j] = A[k], B[k]
+            C[j, [lin.states.index(g) for g in ("phi", "theta", "psi")]] = 0.0
+        else:
+            C[j, lin.states.index(o)] = 1.0
+    full = control.ss(A, B, C, D)
+    T = np.transpose(control.frequency_response(full, w).complex, (2, 0, 1)) * np.exp(-1j * w * HOLD_S)[:, None, None]
+    exact = FRF(w, T, np.full(T.shape, 0.99), np.full(T.shape, 0.01), INPUTS, OUTPUTS)
+    truth_s = get_structure("hover", linear=lin, params=p)
+    truth = {q.name: q.value for q in truth_s.params}
+    return exact, truth, prior, prior_lin
+
+
+def _fit(oracle, extra_free):
+    exact, truth, prior, prior_lin = oracle
+    s = get_structure("hover", params=prior, linear=prior_lin)
+    held = {q.name: (HOLD_S if q.delay_of else truth[q.name]) for q in s.params
+            if q.name not in FREE + ["L_col", "Y_col"] and q.name in truth}
+    s = s.with_values(held).with_free(FREE + list(extra_free))
+    res = identify_freq([], s, frf=exact, sweep_floor_factor=None, reduce=False, pairs=list(RANGES),
+                        ranges=RANGES)
+    return res.fit.values, truth
+
+
+def test_hover_identifies_the_collective_couplings():
+    s = get_structure("hover")
+    for name, (row, col) in {"L_col": ("p", "delta_col"), "Y_col": ("v", "delta_col")}.items():
+        q = s.param(name)
+        assert q.free and q.removable and q.entries == (("G", row, col, 1.0),)
+        assert q.prior == q.value  # the reduction drops it to its physical prior, not to 0
+
+
+def test_hover_collective_axis_fitted_to_the_exact_response(oracle):
+    vals, truth = _fit(oracle, ["L_col", "Y_col"])
+    assert abs(vals["tau_col"] - HOLD_S) < 0.25e-3, vals["tau_col"]  # measured 2.44 ms
+    for name, tol in (("N_col", 0.6), ("Z_col", 0.3), ("inv_tau", 0.5), ("M_a", 0.5), ("B_a", 0.5), ("X_a", 0.5),
+                      ("Y_b", 0.5), ("L_col", 0.5), ("Y_col", 2.0)):
+        err = 100 * (vals[name] - truth[name]) / abs(truth[name])
+        assert abs(err) < tol, (name, err)  # measured -0.29, -0.03, +0.22, +0.13, -0.23, -0.15, +0.01, -0.03, +1.07
+
+
+def test_collective_couplings_held_at_the_prior_bias_the_fit(oracle):
+    """The same fit with L_col, Y_col held at the prior's values (23 % low): the former structure. It must show
+    the bias, or the test above proves nothing."""
+    _, _, prior, prior_lin = oracle
+    s = get_structure("hover", params=prior, linear=prior_lin)
+    _, truth, _, _ = oracle
+    assert s.param("L_col").value < 0.85 * truth["L_col"] and s.param("Y_col").value < 0.85 * truth["Y_col"]
+    vals, truth = _fit(oracle, [])
+    assert vals["tau_col"] > 4e-3, vals["tau_col"]  # measured 5.07 ms
+    assert 100 * (vals["N_col"] - truth["N_col"]) / abs(truth["N_col"]) > 1.0  # measured +1.73 %
+    assert 100 * (vals["inv_tau"] - truth["inv_tau"]) / abs(truth["inv_tau"]) > 1.0  # measured +1.52 %
