@@ -709,8 +709,11 @@ def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: 
         ("Y_col", "G", "v", "delta_col", True, True, "m/s^2", "lateral force per collective, T sin b_s, eqs. 8-9"),
         ("N_v", "F", "r", "v", True, True, "1/(m s)", "weathercock stability (tail rotor), eq. 12"),
         ("N_w", "F", "r", "w", False, True, "1/(m s)", "yaw per heave velocity (torque)"),
-        ("A_u", "F", "a_s", "u", False, True, "rad s/m", "speed flapping (ERRATA eq. 13)"),
-        ("B_v", "F", "b_s", "v", False, True, "rad s/m", "speed flapping (ERRATA eq. 13)"),
+        # speed flapping (ERRATA row 13) enters eq. 13 as the other flapping inputs do, divided by tau_mr:
+        # a_s' = ... + (da/dmu u + da/dmu_z w) / (Omega R tau_mr), b_s' = ... - db/dmu_v v / (Omega R tau_mr).
+        # The known (da/dmu)/(Omega R) ... go on inv_tau's entries (below); A_u, B_v are what the data add to that
+        ("A_u", "F", "a_s", "u", False, True, "rad/m", "speed flapping beyond (da/dmu)/(Omega R) inv_tau, eq. 13"),
+        ("B_v", "F", "b_s", "v", False, True, "rad/m", "speed flapping beyond -(db/dmu_v)/(Omega R) inv_tau, eq. 13"),
     ]
     d, ties, skip, hidden, inputs_in_series = _yaw_loop(params, linear, yaw_servo, states, fixed, spec, d, [
         ("N_r", "F", "r", "r", True, False, "1/s", "yaw damping with gyro P loop, eq. 17"),
@@ -718,9 +721,36 @@ def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: 
         ("N_ped", "G", "r", "delta_ped", True, False, "1/s^2", "yaw control power, eq. 17"),
         ("K_a", "G", "yaw_int", "delta_ped", True, False, "1/s", "gyro command gain, eq. 17"),
     ])
+    # speed flapping on inv_tau (eq. 13 + ERRATA row 13): the flapping rows' u, v, w entries are (da/dmu) /
+    # (Omega R) ... times 1/tau_mr. Taken fixed from a prior's linearization they carry the prior's tau_mr (25 %
+    # off on the benchmark's), which biased the exact-response fit: B_lat -0.40 %, A_lon -0.49 %, B_a -0.57 %,
+    # X_a -0.56 % (+0.06, +0.01, -0.23, -0.15 % tied; tests/ident/test_hover_heave.py)
+    def _speed_flapping_per_inv_tau(params, linear) -> dict[tuple[str, str], float]:
+        """{(flapping row, velocity column): entry / inv_tau} (rad/m, eq. 13 + ERRATA row 13): from ``linear`` (its
+        entries over its own 1/tau_mr = -A[a_s, a_s]), else (da/dmu, da/dmu_z, -db/dmu_v) / (Omega R) from ``params``
+        (0 where speed flapping is off or the parameters are missing)."""
+        cells = (("a_s", "u"), ("a_s", "v"), ("a_s", "w"), ("b_s", "u"), ("b_s", "v"), ("b_s", "w"))
+        if linear is not None:
+            sn = list(getattr(linear, "states", None) or linear.state_names)
+            if {"a_s", "b_s", "u", "v", "w"} <= set(sn):
+                A = np.asarray(linear.A, dtype=float)
+                it = -float(A[sn.index("a_s"), sn.index("a_s")])
+                if it > 0:
+                    return {(r, c): float(A[sn.index(r), sn.index(c)]) / it for r, c in cells}
+            return {}
+        if params is None or not getattr(params, "speed_flapping", False):
+            return {}
+        omr = float(params.omega_mr) * float(params.R_mr)
+        return {("a_s", "u"): float(params.da_dmu) / omr, ("a_s", "w"): float(params.da_dmu_z) / omr,
+                ("b_s", "v"): -float(params.db_dmu_v) / omr}
+
+    speed = _speed_flapping_per_inv_tau(params, linear)
+    ties = {**(TIES if ties is None else ties)}
+    ties["inv_tau"] = tuple(ties["inv_tau"]) + tuple(("F", r, c, k) for (r, c), k in speed.items() if k != 0.0)
     s = _build("hover", states, INPUTS, outputs, spec, fixed, d, linear, free,
                "hover model with translational velocities (Mettler-style rotor-fuselage coupling)",
                ties=ties, skip=skip)
+    s = s.with_values({"A_u": 0.0, "B_v": 0.0})  # the prior's speed flapping is on inv_tau's entries
     s = _with_specific_force(s)
     # the collective couplings into the fitted roll and lateral-force pairs (p/delta_col, ay/delta_col) are free:
     # taken fixed from a prior's linearization (the benchmark's, k_beta and Lock number off by 40 and 25 %) they

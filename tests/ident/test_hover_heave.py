@@ -8,6 +8,10 @@ sin(b_s0) / m (eq. 9 at the trim flapping b_s0), come out 23 % low from that pri
 the misfit into the collective delay (5.1 ms, the hold is 2.5), N_col (+1.7 %) and the rotor terms (inv_tau
 +1.5 %, M_a +0.7 %), the biases the simulator flights showed. Identified, they leave the hold and the terms
 within a few tenths of a percent.
+
+Speed flapping (ERRATA row 13) enters eq. 13 divided by tau_mr, as every flapping input does. Its entries taken
+whole from the prior carried the prior's tau_mr (25 % off) and biased B_lat, A_lon, B_a and X_a by -0.4 to -0.6 %;
+``hover`` puts the known (da/dmu)/(Omega R) on inv_tau's entries instead.
 """
 
 from __future__ import annotations
@@ -64,11 +68,29 @@ def oracle():
     return exact, truth, prior, prior_lin
 
 
-def _fit(oracle, extra_free):
+def _untied_speed_flapping(s, prior_lin):
+    """The former structure: A_u, B_v hold the prior linearization's whole entries, inv_tau only its diagonal."""
+    from dataclasses import replace
+
+    sn, A = list(prior_lin.states), np.asarray(prior_lin.A)
+    whole = {"A_u": A[sn.index("a_s"), sn.index("u")], "B_v": A[sn.index("b_s"), sn.index("v")]}
+    out = []
+    for q in s.params:
+        if q.name == "inv_tau":
+            q = replace(q, entries=tuple(e for e in q.entries if e[1] == e[2]))
+        elif q.name in whole:
+            q = replace(q, value=float(whole[q.name]))
+        out.append(q)
+    return replace(s, params=out)
+
+
+def _fit(oracle, extra_free, untie=False):
     exact, truth, prior, prior_lin = oracle
     s = get_structure("hover", params=prior, linear=prior_lin)
+    if untie:
+        s = _untied_speed_flapping(s, prior_lin)
     held = {q.name: (HOLD_S if q.delay_of else truth[q.name]) for q in s.params
-            if q.name not in FREE + ["L_col", "Y_col"] and q.name in truth}
+            if q.name not in FREE + ["L_col", "Y_col"] + (["A_u", "B_v"] if untie else []) and q.name in truth}
     s = s.with_values(held).with_free(FREE + list(extra_free))
     res = identify_freq([], s, frf=exact, sweep_floor_factor=None, reduce=False, pairs=list(RANGES),
                         ranges=RANGES)
@@ -103,3 +125,37 @@ def test_collective_couplings_held_at_the_prior_bias_the_fit(oracle):
     assert vals["tau_col"] > 4e-3, vals["tau_col"]  # measured 5.07 ms
     assert 100 * (vals["N_col"] - truth["N_col"]) / abs(truth["N_col"]) > 1.0  # measured +1.73 %
     assert 100 * (vals["inv_tau"] - truth["inv_tau"]) / abs(truth["inv_tau"]) > 1.0  # measured +1.52 %
+
+
+def test_speed_flapping_is_tied_to_inv_tau():
+    """At the full linearization the tie reproduces its speed-flapping entries exactly, and they follow inv_tau."""
+    from heliid.model import HelicopterParams, linearize, trim
+
+    p = HelicopterParams.paper()
+    lin = linearize(p, trim(p, height=5.0))
+    sn, A_full = list(lin.states), np.asarray(lin.A)
+    s = get_structure("hover", params=p, linear=lin)
+    assert s.param("A_u").value == 0.0 and s.param("B_v").value == 0.0
+    A = s.state_space()[0]
+    for r, c in (("a_s", "u"), ("b_s", "v")):
+        full = A_full[sn.index(r), sn.index(c)]
+        assert abs(full) > 1e-3
+        assert A[s.states.index(r), s.states.index(c)] == pytest.approx(full, rel=1e-12)
+    A2 = s.state_space({"inv_tau": 2 * s.param("inv_tau").value})[0]
+    assert A2[s.states.index("a_s"), s.states.index("u")] == pytest.approx(2 * A_full[sn.index("a_s"), sn.index("u")])
+    # without a linear model: (da/dmu)/(Omega R), from the parameters
+    s0 = get_structure("hover", params=p)
+    k = [e[3] for e in s0.param("inv_tau").entries if e[1:3] == ("a_s", "u")]
+    assert k == [pytest.approx(p.da_dmu / (p.omega_mr * p.R_mr))]
+
+
+def test_speed_flapping_held_at_the_prior_biases_the_fit(oracle):
+    """The same exact-response fit with A_u, B_v at the prior's whole entries (the prior's tau_mr in them): the
+    lateral and longitudinal control terms come out low; tied (test above) they are within 0.1 %."""
+    vals, truth = _fit(oracle, ["L_col", "Y_col"], untie=True)
+    for name in ("B_lat", "A_lon"):
+        err = 100 * (vals[name] - truth[name]) / abs(truth[name])
+        assert err < -0.3, (name, err)  # measured -0.40, -0.49 % (tied: +0.06, +0.01 %)
+    tied, _ = _fit(oracle, ["L_col", "Y_col"])
+    for name in ("B_lat", "A_lon"):
+        assert abs(100 * (tied[name] - truth[name]) / abs(truth[name])) < 0.15, name
