@@ -39,7 +39,7 @@ from heliid.ident.fit import fit_statespace, select_pairs
 from heliid.ident.freq import identify_freq
 from heliid.ident.frf import compute_frfs
 from heliid.ident.stats import fit_statistics
-from heliid.ident.structures import SPECIFIC_FORCE, paper9
+from heliid.ident.structures import measured_outputs, paper9
 
 INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
 OUTPUTS9 = ["phi", "theta", "psi", "p", "q", "r", "ax", "ay", "az"]
@@ -70,18 +70,9 @@ def simulator_flights():
 
 
 def _full_response(lin, outputs, w):
-    """Response of the full linearization; ax, ay, az = the u, v, w rows of (A, B) without their gravity
-    (phi, theta, psi) columns (specific force at the CG, hover trim with zero body velocity)."""
+    """Response of the full linearization; ax, ay, az = the specific force (structures.measured_outputs)."""
     A, B = lin.A, lin.B
-    C = np.zeros((len(outputs), A.shape[0]))
-    D = np.zeros((len(outputs), B.shape[1]))
-    for j, o in enumerate(outputs):
-        if o in SPECIFIC_FORCE:
-            k = lin.states.index(SPECIFIC_FORCE[o])
-            C[j], D[j] = A[k], B[k]
-            C[j, [lin.states.index(g) for g in ("phi", "theta", "psi")]] = 0.0
-        else:
-            C[j, lin.states.index(o)] = 1.0
+    C, D = measured_outputs(lin, outputs)
     X = np.linalg.solve(1j * w[:, None, None] * np.eye(A.shape[0])[None] - A[None],
                         np.broadcast_to(B, (len(w),) + B.shape).astype(complex))
     return C[None] @ X + D[None]

@@ -39,8 +39,8 @@ import numpy as np
 
 from heliid.errors import IdentificationError
 
-__all__ = ["Param", "Structure", "get_structure", "paper9", "hover", "validity_floors", "STRUCTURES", "VALIDITY_TOL_DB",
-           "VALIDITY_TOL_DEG"]
+__all__ = ["Param", "Structure", "get_structure", "paper9", "hover", "validity_floors", "measured_outputs",
+           "STRUCTURES", "VALIDITY_TOL_DB", "VALIDITY_TOL_DEG"]
 
 MATS = ("M", "F", "G", "H0", "H1")
 
@@ -765,6 +765,24 @@ def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: 
 
 #: accelerometer outputs (specific force, body axes, m/s^2) and the velocity state whose derivative they measure
 SPECIFIC_FORCE = {"ax": "u", "ay": "v", "az": "w"}
+
+
+def measured_outputs(linear, outputs: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """(C, D) of the full linear model ``linear`` (A, B, ``states``) for measured outputs: states (p, q, r,
+    phi ...) as they are, accelerometers ax, ay, az as the specific force at the centre of gravity, i.e. the
+    u, v, w rows of (A, B) without their gravity (phi, theta, psi) columns (hover trim with zero body velocity:
+    no Coriolis terms). The oracle the structures' own specific-force rows are checked against."""
+    A, B = np.asarray(linear.A, dtype=float), np.asarray(linear.B, dtype=float)
+    C = np.zeros((len(outputs), A.shape[0]))
+    D = np.zeros((len(outputs), B.shape[1]))
+    for j, o in enumerate(outputs):
+        if o in SPECIFIC_FORCE:
+            k = linear.states.index(SPECIFIC_FORCE[o])
+            C[j], D[j] = A[k], B[k]
+            C[j, [linear.states.index(g) for g in ("phi", "theta", "psi")]] = 0.0
+        else:
+            C[j, linear.states.index(o)] = 1.0
+    return C, D
 
 
 def _with_specific_force(s: Structure) -> Structure:

@@ -21,7 +21,7 @@ import pytest
 
 from heliid.ident.freq import identify_freq
 from heliid.ident.frf import FRF, frequency_grid
-from heliid.ident.structures import SPECIFIC_FORCE, get_structure
+from heliid.ident.structures import get_structure, measured_outputs
 
 INPUTS = ["delta_lat", "delta_lon", "delta_ped", "delta_col"]
 OUTPUTS = ["p", "q", "r", "ax", "ay", "az"]
@@ -49,18 +49,8 @@ def oracle():
                       k_lon=p.k_lon * 1.1)
     prior_lin = linearize(prior, trim(prior, height=5.0))
     w = frequency_grid(0.2, 28.27, 120)
-    # outputs: rates, and the specific force at the CG = the u, v, w rows without their gravity columns
-    A, B = np.asarray(lin.A), np.asarray(lin.B)
-    C = np.zeros((len(OUTPUTS), A.shape[0]))
-    D = np.zeros((len(OUTPUTS), B.shape[1]))
-    for j, o in enumerate(OUTPUTS):
-        if o in SPECIFIC_FORCE:
-            k = lin.states.index(SPECIFIC_FORCE[o])
-            C[j], D[j] = A[k], B[k]
-            C[j, [lin.states.index(g) for g in ("phi", "theta", "psi")]] = 0.0
-        else:
-            C[j, lin.states.index(o)] = 1.0
-    full = control.ss(A, B, C, D)
+    C, D = measured_outputs(lin, OUTPUTS)  # rates, and the specific force at the CG
+    full = control.ss(np.asarray(lin.A), np.asarray(lin.B), C, D)
     T = np.transpose(control.frequency_response(full, w).complex, (2, 0, 1)) * np.exp(-1j * w * HOLD_S)[:, None, None]
     exact = FRF(w, T, np.full(T.shape, 0.99), np.full(T.shape, 0.01), INPUTS, OUTPUTS)
     truth_s = get_structure("hover", linear=lin, params=p)
