@@ -39,7 +39,10 @@ def _fmt(v) -> str:
 @click.option("--structure", default="paper9", show_default=True, help="Model structure: paper9 or hover.")
 @click.option("--out", "out", type=click.Path(dir_okay=False), default="MODEL.json", show_default=True,
               help="MODEL.json to write.")
-@click.option("--segments", default=None, help="Sweeps to use: indices, FLIGHT:INDEX or axis names, comma-separated.")
+@click.option("--segments", default=None,
+              help="Sweeps to use, comma-separated: indices, FLIGHT:INDEX, axis names, or time windows "
+                   "[FLIGHT:]AXIS@T0-T1[@F0-F1Hz] in seconds (and the sweep's band in Hz), e.g. lat@120-220@0.1-6Hz, "
+                   "for sweeps the log does not mark.")
 @click.option("--pairs", default=None, help="Pairs to fit, e.g. p/delta_lat,q/delta_lon (default: coherent pairs).")
 @click.option("--free", default=None, help="Parameters to identify, comma-separated (default: the structure's).")
 @click.option("--params", "params_file", type=click.Path(exists=True, dir_okay=False), default=None,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -155,6 +156,40 @@ def _latency_compensated(flight):
     return df, {"gps_s": lat["gps"], "attitude_s": lat["attitude"]}
 
 
+_NUM = r"([0-9]*\.?[0-9]+)"
+_TIME_WINDOW = re.compile(rf"^(?:(\d+):)?([a-z_]+)@{_NUM}-{_NUM}(?:@{_NUM}-{_NUM}hz)?$", re.IGNORECASE)
+
+
+def _time_window(sel: str, fl: list[tuple[str, Any]]) -> dict[str, Any]:
+    """ "[FLIGHT:]AXIS@T0-T1[@F0-F1Hz]" -> a sweep segment dict, checked against the flight's time span; the
+    optional band (Hz) is the sweep's, as a marker would give it (sweep floor and ceiling rules)."""
+    m = _TIME_WINDOW.match(sel.strip())
+    if not m:
+        raise IdentificationError(f"segment {sel!r}: a time window is [FLIGHT:]AXIS@T0-T1[@F0-F1Hz] (seconds, "
+                                  "Hz), e.g. lat@120-220 or lat@120-220@0.1-6Hz")
+    k = int(m.group(1) or 0)
+    axis = m.group(2).removeprefix("delta_")
+    t0, t1 = float(m.group(3)), float(m.group(4))
+    if axis not in [u.removeprefix("delta_") for u in INPUTS]:
+        raise IdentificationError(f"segment {sel!r}: unknown axis {axis!r} (lat, lon, ped, col)")
+    if k >= len(fl):
+        raise IdentificationError(f"segment {sel!r}: there are {len(fl)} flights (FLIGHT counts from 0)")
+    src, f = fl[k]
+    t = f.uniform["time"].to_numpy(dtype=float)
+    if not t1 > t0:
+        raise IdentificationError(f"segment {sel!r}: the window must end after it starts")
+    if len(t) == 0 or t0 < t[0] - 1e-9 or t1 > t[-1] + 1e-9:
+        span = f"{t[0]:.1f}-{t[-1]:.1f} s" if len(t) else "no samples"
+        raise IdentificationError(f"{src}: segment {sel!r} lies outside the flight's time span ({span})")
+    seg = {"kind": "sweep", "axis": axis, "t_start": t0, "t_end": t1, "flight": k, "detected": False}
+    if m.group(5) is not None:
+        f0, f1 = float(m.group(5)), float(m.group(6))
+        if not 0 < f0 < f1:
+            raise IdentificationError(f"segment {sel!r}: the sweep band needs 0 < F0 < F1 (Hz)")
+        seg.update(f_min_hz=f0, f_max_hz=f1)
+    return seg
+
+
 def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[str] = INPUTS,
                   compensate_latency: bool = True, tail_s: float = SWEEP_TAIL_S):
     """(records, descriptions): the uniform table cut to each chosen sweep segment and its tail.
@@ -167,10 +202,14 @@ def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[st
         record is time-aligned with the actuators.
 
     segments : None (every sweep found by :func:`find_sweeps`), or a list of segment indices into the
-        sweeps of the first flight, strings "FLIGHT:INDEX" (FLIGHT = position in ``flights``) or axis names
-        ("lat", "lon", ...), or dicts with t_start/t_end (and optional "flight").
+        sweeps of the first flight, strings "FLIGHT:INDEX" (FLIGHT = position in ``flights``), axis names
+        ("lat", "lon", ...), time windows "[FLIGHT:]AXIS@T0-T1[@F0-F1Hz]" (seconds on the flight's time axis,
+        optionally the sweep's band in Hz: a sweep the log neither marks nor shows clearly, as on most real
+        logs), or dicts with t_start/t_end (and optional "flight", "axis", "f_min_hz", "f_max_hz").
     """
     fl = _as_flights(flights)
+    segments = None if segments is None else [_time_window(sel, fl) if isinstance(sel, str) and "@" in sel
+                                              else sel for sel in segments]
     found = [(k, s) for k, (_, f) in enumerate(fl) for s in find_sweeps(f, inputs)]
     chosen: list[tuple[int, dict]] = []
     if segments is None:
@@ -202,7 +241,11 @@ def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[st
                                   "the actuator channels)")
     if not (tail_s >= 0 and math.isfinite(tail_s)):
         raise IdentificationError(f"tail_s must be a finite number of seconds >= 0, got {tail_s}")
-    starts = {k: sorted(float(s["t_start"]) for kk, s in found if kk == k) for k in range(len(fl))}
+    # a record's tail stops at the next sweep: marked, detected or given (a time window is a sweep the log does
+    # not mark); detected spans do not count once the user names windows on that flight (they are guesses)
+    windowed = {k for k, s in chosen if not s.get("detected", False) and s not in [f for _, f in found]}
+    starts = {k: sorted({float(s["t_start"]) for kk, s in found + chosen
+                         if kk == k and not (k in windowed and s.get("detected", False))}) for k in range(len(fl))}
     records, desc = [], []
     tables: dict[int, tuple] = {}
     for k, seg in chosen:
@@ -506,6 +549,11 @@ def identify_freq(flights, structure: str | Structure = "paper9", segments: Sequ
     est_why = "FRF given"
     if frf is None:
         records, desc = sweep_records(flights, segments, s.inputs, compensate_latency=compensate_latency)
+        for rec, d in zip(records, desc):  # name the flight, not a record number, when channels are missing
+            missing = [c for c in list(s.inputs) + list(outputs) if c not in rec.columns]
+            if missing:
+                raise IdentificationError(f"{d['flight']}: no {', '.join(missing)} channel(s): frequency-domain "
+                                          "identification needs the actuator inputs and the fitted outputs")
         prog(0.02)
         _, refs, est_why = choose_estimator(records, s.inputs, estimator)
         if w_max_rad_s is None:  # the sweeps' top over the ceiling factor: it also sets the shortest window

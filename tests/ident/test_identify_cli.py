@@ -103,3 +103,32 @@ def test_options_of_another_method_are_one_line_errors(flights, tmp_path, args, 
     r = CliRunner().invoke(cli, ["identify", str(sweep), *args, "--out", str(tmp_path / "m.json")])
     _one_line_error(r, *words)
     assert not (tmp_path / "m.json").exists()
+
+
+def test_time_window_segments_on_a_flight_without_markers(flights, tmp_path):
+    """Real logs rarely mark their sweeps: --segments AXIS@T0-T1 names them by time (here the sweep flight
+    with its markers removed, windows at the former markers). A window past a flight's end is a one-line
+    error naming the flight, before any work."""
+    from heliid.logs import read_flight
+
+    sweep, calm = flights
+    fl = read_flight(sweep)
+    marked = [s for s in fl.segments if s.get("kind") == "sweep"]
+    fl.segments = [s for s in fl.segments if s.get("kind") != "sweep"]
+    bare = write_flight(fl, tmp_path / "bare")
+    windows = ",".join(f"{s['axis']}@{s['t_start']!r}-{s['t_end']!r}@{s['f_min_hz']!r}-{s['f_max_hz']!r}Hz"
+                       for s in marked)
+    out, ref = tmp_path / "MODEL.json", tmp_path / "REF.json"
+    r = CliRunner().invoke(cli, ["identify", str(bare), "--segments", windows, "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    m = load_model(out)
+    segs = m.extra["provenance"]["segments"]
+    assert [s["axis"] for s in segs] == [s["axis"] for s in marked] and not any(s["detected"] for s in segs)
+    # windows and bands at the former markers: the same records, floors and fit as the marked flight's
+    assert CliRunner().invoke(cli, ["identify", str(sweep), "--out", str(ref)]).exit_code == 0
+    vals = {p["name"]: p["value"] for p in m.parameters}
+    for p in load_model(ref).parameters:
+        assert vals[p["name"]] == pytest.approx(p["value"], rel=1e-9, abs=1e-12), p["name"]
+    r = CliRunner().invoke(cli, ["identify", str(calm), "--segments", "lat@1-9999", "--out", str(tmp_path / "x.json")])
+    _one_line_error(r, str(calm.resolve()), "lat@1-9999", "outside the flight's time span")
+    assert not (tmp_path / "x.json").exists()

@@ -160,3 +160,45 @@ def test_shortest_window_periods_and_fallback():
     frf = compute_frfs([rec], ["u"], ["y"], w_max_rad_s=12.0, periods_shortest=40)
     assert frf.meta["periods_shortest"] == PERIODS_SHORTEST
     assert frf.meta["windows_s"][0] == pytest.approx(PERIODS_SHORTEST * 2 * np.pi / 12.0)
+
+
+def test_time_window_segments_cut_the_same_records_as_the_markers(quiet_sweep_flight):
+    """A sweep the log does not mark can be named by its time window, AXIS@T0-T1 (real logs rarely carry
+    markers): on a flight stripped of its markers the window gives the very record the marker gave."""
+    from dataclasses import replace
+
+    from heliid.ident.freq import sweep_records
+
+    flight, _ = quiet_sweep_flight
+    recs, desc = sweep_records([flight])
+    d = desc[0]
+    bare = replace(flight, segments=[s for s in flight.segments if s.get("kind") != "sweep"])
+    window = f"lat@{d['t_start']:.6f}-{d['t_end']:.6f}"
+    recs_w, desc_w = sweep_records([bare], segments=[window])
+    assert len(recs_w) == 1 and desc_w[0]["axis"] == "lat" and not desc_w[0]["detected"]
+    assert desc_w[0]["t_start"] == pytest.approx(d["t_start"], abs=1e-6)
+    assert desc_w[0]["record_end"] == pytest.approx(d["record_end"], abs=1e-6)
+    np.testing.assert_array_equal(recs_w[0]["time"].to_numpy(), recs[0]["time"].to_numpy())
+    recs_f, desc_f = sweep_records([bare, bare], segments=["1:" + window])
+    assert desc_f[0]["flight_index"] == 1 and len(recs_f[0]) == len(recs[0])
+    assert "f_max_hz" not in desc_w[0]  # no band given: the sweep floor and ceiling rules stay open
+    _, desc_b = sweep_records([bare], segments=[window + "@0.2-6Hz"])
+    assert (desc_b[0]["f_min_hz"], desc_b[0]["f_max_hz"]) == (0.2, 6.0) == (d["f_min_hz"], d["f_max_hz"])
+
+
+@pytest.mark.parametrize("window, words", [
+    ("lat@120", "AXIS@T0-T1"),
+    ("yaw@1-20", "unknown axis"),
+    ("lat@30-10", "must end after it starts"),
+    ("lat@1-9999", "outside the flight's time span"),
+    ("3:lat@1-20", "there are 1 flights"),
+    ("lat@1-20@6-0.2Hz", "0 < F0 < F1"),
+    ("lat@1-20@0.2Hz", "AXIS@T0-T1"),
+])
+def test_time_window_segment_errors_are_one_line(quiet_sweep_flight, window, words):
+    from heliid.ident.freq import sweep_records
+
+    flight, _ = quiet_sweep_flight
+    with pytest.raises(IdentificationError, match=words) as exc:
+        sweep_records([flight], segments=[window])
+    assert "\n" not in str(exc.value)
