@@ -212,13 +212,15 @@ def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[st
                                               else sel for sel in segments]
     found = [(k, s) for k, (_, f) in enumerate(fl) for s in find_sweeps(f, inputs)]
     chosen: list[tuple[int, dict]] = []
+    given: set[int] = set()  # flights with segments given by time
     if segments is None:
         chosen = found
     else:
         per_flight = {k: [s for kk, s in found if kk == k] for k in range(len(fl))}
         for sel in segments:
-            if isinstance(sel, dict):
+            if isinstance(sel, dict):  # given by time (a window, or the caller's own segment dict)
                 chosen.append((int(sel.get("flight", 0)), sel))
+                given.add(int(sel.get("flight", 0)))
             elif isinstance(sel, int) or (isinstance(sel, str) and sel.isdigit()):
                 idx = int(sel)
                 if idx >= len(per_flight[0]):
@@ -242,10 +244,9 @@ def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[st
     if not (tail_s >= 0 and math.isfinite(tail_s)):
         raise IdentificationError(f"tail_s must be a finite number of seconds >= 0, got {tail_s}")
     # a record's tail stops at the next sweep: marked, detected or given (a time window is a sweep the log does
-    # not mark); detected spans do not count once the user names windows on that flight (they are guesses)
-    windowed = {k for k, s in chosen if not s.get("detected", False) and s not in [f for _, f in found]}
+    # not mark); detected spans do not count on a flight whose segments are given by time (they are guesses)
     starts = {k: sorted({float(s["t_start"]) for kk, s in found + chosen
-                         if kk == k and not (k in windowed and s.get("detected", False))}) for k in range(len(fl))}
+                         if kk == k and not (k in given and s.get("detected", False))}) for k in range(len(fl))}
     records, desc = [], []
     tables: dict[int, tuple] = {}
     for k, seg in chosen:

@@ -667,6 +667,26 @@ def paper9(params=None, linear=None, free: Iterable[str] | None = None, outputs:
     return s
 
 
+def _speed_flapping_per_inv_tau(params, linear) -> dict[tuple[str, str], float]:
+    """{(flapping row, velocity column): entry / inv_tau} (rad/m, eq. 13 + ERRATA row 13): from ``linear`` (its
+    entries over its own 1/tau_mr = -A[a_s, a_s]), else (da/dmu, da/dmu_z, -db/dmu_v) / (Omega R) from ``params``
+    (0 where speed flapping is off or the parameters are missing)."""
+    cells = (("a_s", "u"), ("a_s", "v"), ("a_s", "w"), ("b_s", "u"), ("b_s", "v"), ("b_s", "w"))
+    if linear is not None:
+        sn = list(getattr(linear, "states", None) or linear.state_names)
+        if {"a_s", "b_s", "u", "v", "w"} <= set(sn):
+            A = np.asarray(linear.A, dtype=float)
+            it = -float(A[sn.index("a_s"), sn.index("a_s")])
+            if it > 0:
+                return {(r, c): float(A[sn.index(r), sn.index(c)]) / it for r, c in cells}
+        return {}
+    if params is None or not getattr(params, "speed_flapping", False):
+        return {}
+    omr = float(params.omega_mr) * float(params.R_mr)
+    return {("a_s", "u"): float(params.da_dmu) / omr, ("a_s", "w"): float(params.da_dmu_z) / omr,
+            ("b_s", "v"): -float(params.db_dmu_v) / omr}
+
+
 def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: Sequence[str] | None = None,
           trim_attitude: tuple[float, float] = (0.0, 0.0), actuators=True, yaw_servo: bool = True) -> Structure:
     """Hover model with u, v, w: Mettler-style coupled rotor-fuselage structure (12 states exported).
@@ -725,25 +745,6 @@ def hover(params=None, linear=None, free: Iterable[str] | None = None, outputs: 
     # (Omega R) ... times 1/tau_mr. Taken fixed from a prior's linearization they carry the prior's tau_mr (25 %
     # off on the benchmark's), which biased the exact-response fit: B_lat -0.40 %, A_lon -0.49 %, B_a -0.57 %,
     # X_a -0.56 % (+0.06, +0.01, -0.23, -0.15 % tied; tests/ident/test_hover_heave.py)
-    def _speed_flapping_per_inv_tau(params, linear) -> dict[tuple[str, str], float]:
-        """{(flapping row, velocity column): entry / inv_tau} (rad/m, eq. 13 + ERRATA row 13): from ``linear`` (its
-        entries over its own 1/tau_mr = -A[a_s, a_s]), else (da/dmu, da/dmu_z, -db/dmu_v) / (Omega R) from ``params``
-        (0 where speed flapping is off or the parameters are missing)."""
-        cells = (("a_s", "u"), ("a_s", "v"), ("a_s", "w"), ("b_s", "u"), ("b_s", "v"), ("b_s", "w"))
-        if linear is not None:
-            sn = list(getattr(linear, "states", None) or linear.state_names)
-            if {"a_s", "b_s", "u", "v", "w"} <= set(sn):
-                A = np.asarray(linear.A, dtype=float)
-                it = -float(A[sn.index("a_s"), sn.index("a_s")])
-                if it > 0:
-                    return {(r, c): float(A[sn.index(r), sn.index(c)]) / it for r, c in cells}
-            return {}
-        if params is None or not getattr(params, "speed_flapping", False):
-            return {}
-        omr = float(params.omega_mr) * float(params.R_mr)
-        return {("a_s", "u"): float(params.da_dmu) / omr, ("a_s", "w"): float(params.da_dmu_z) / omr,
-                ("b_s", "v"): -float(params.db_dmu_v) / omr}
-
     speed = _speed_flapping_per_inv_tau(params, linear)
     ties = {**(TIES if ties is None else ties)}
     ties["inv_tau"] = tuple(ties["inv_tau"]) + tuple(("F", r, c, k) for (r, c), k in speed.items() if k != 0.0)
