@@ -174,9 +174,12 @@ def _figures(res, folder: Path, fmt: str) -> None:
         atomic_write_bytes(folder / f"{name}.{fmt}", buf.getvalue())
 
     T = res.fit.response()
+    valid = res.model.extra["provenance"]["settings"].get("structure_valid_from_rad_s", {})
     for p in res.fit.pairs:
         j, i = res.frf.index(p.output, p.input)
-        save(plot_frf_pair(res.frf, p.output, p.input, fit=T[:, j, i], cost=res.fit.cost[p.name]),
-             f"bode_{p.output}_{p.input}")
+        w_valid = valid.get(p.name)
+        note = f"structure valid from {w_valid:.3g} rad/s" if w_valid and w_valid >= p.w_min * 0.98 else ""
+        save(plot_frf_pair(res.frf, p.output, p.input, fit=T[:, j, i], cost=res.fit.cost[p.name],
+                           fit_range=(p.w_min, p.w_max), fit_range_note=note), f"bode_{p.output}_{p.input}")
     save(plot_parameter_table(res.model.parameters, f"{res.model.structure}: J_ave = {res.fit.J_ave:.1f}"),
          "parameters")

@@ -229,10 +229,11 @@ class FRF:
         return atomic_write_json(path, d)
 
     def plot(self, output: str | None = None, input: str | None = None, fit=None, coherence_min: float = COHERENCE_MIN,
-             fig=None):
+             fig=None, fit_range: tuple[float, float] | None = None):
         """Bode plot (magnitude dB, phase deg, coherence) of one pair; points below coherence_min are marked.
 
         fit : optional complex model response on ``freq_rad_s`` (or callable w -> response) to overlay.
+        fit_range : optional (w_min, w_max) rad/s of the fit; outside it is shaded.
         """
         from heliid.ident.plots import plot_frf_pair
 
@@ -240,7 +241,7 @@ class FRF:
             output = self.outputs[0]
         if input is None:
             input = self.inputs[0]
-        return plot_frf_pair(self, output, input, fit=fit, coherence_min=coherence_min, fig=fig)
+        return plot_frf_pair(self, output, input, fit=fit, coherence_min=coherence_min, fig=fig, fit_range=fit_range)
 
 
 def load_frf(path: str | os.PathLike) -> FRF:

@@ -24,12 +24,24 @@ def _figure(fig=None, nrows=3, heights=(3, 2, 1.2), size=(7.0, 7.0)):
 
 
 def plot_frf_pair(frf, output: str, input: str, fit: np.ndarray | Callable | None = None,
-                  coherence_min: float = 0.6, fig=None, fit_label: str = "model", cost: float | None = None):
-    """Bode plot of one pair: magnitude (dB), phase (deg), coherence; points below coherence_min hollow grey."""
+                  coherence_min: float = 0.6, fig=None, fit_label: str = "model", cost: float | None = None,
+                  fit_range: tuple[float, float] | None = None, fit_range_note: str = ""):
+    """Bode plot of one pair: magnitude (dB), phase (deg), coherence; points below coherence_min hollow grey.
+
+    fit_range : (w_min, w_max) rad/s of the pair's fit; the frequencies outside it are shaded on every panel
+    (the model is not fitted there: below a structure's validity floor, or past the sweep), with
+    ``fit_range_note`` (e.g. why it starts where it does) in the legend."""
     p = frf.pair(output, input)
     w = p["freq_rad_s"]
     good = p["coherence"] >= coherence_min
     fig, (am, ap, ac) = _figure(fig)
+    if fit_range is not None:
+        lo, hi = fit_range
+        label = f"not fitted (fit {lo:.3g}-{hi:.3g} rad/s{'; ' + fit_range_note if fit_range_note else ''})"
+        spans = [(a, b) for a, b in ((w[0], lo), (hi, w[-1])) if b > a]
+        for ax in (am, ap, ac):
+            for k, (a, b) in enumerate(spans):
+                ax.axvspan(a, b, color="0.85", alpha=0.5, lw=0, label=label if ax is am and k == 0 else None)
     for ax, y in ((am, p["magnitude_db"]), (ap, p["phase_deg"])):
         ax.semilogx(w, np.where(good, y, np.nan), "-", color="C0", lw=1.4, label="flight data")
         ax.semilogx(w[~good], y[~good], "o", mfc="none", mec="0.6", ms=3, label=f"coherence < {coherence_min:g}")

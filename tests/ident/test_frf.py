@@ -298,3 +298,23 @@ def test_composite_weights_are_inverse_absolute_variance():
     relative = np.stack([np.broadcast_to(1.0 / p["eps"] ** 2, p["H"].shape) for p in windows])
     bias_rel = np.mean(np.log(np.abs(composite(relative).ravel())))
     assert bias_rel > 20 * se, (bias_rel, se)  # the former rule: biased high, the check can fail
+
+
+def test_bode_plot_shades_what_the_fit_does_not_use():
+    """plot_frf_pair(fit_range=...) shades the frequencies outside the pair's fit range on all three panels
+    and says why in the legend (heliid identify --plots passes the structure's validity floor)."""
+    from heliid.ident.plots import plot_frf_pair
+
+    w = np.geomspace(0.5, 30.0, 60)
+    H = (1.0 / (1j * w + 2.0))[:, None, None]
+    frf = FRF(w, H, np.full(H.shape, 0.9), np.full(H.shape, 0.05), ["delta_lat"], ["p"])
+    fig = plot_frf_pair(frf, "p", "delta_lat", fit=H[:, 0, 0], fit_range=(4.3, 28.0),
+                        fit_range_note="structure valid from 4.3 rad/s")
+    am, ap, ac = fig.axes[:3]
+    for ax in (am, ap, ac):
+        spans = sorted(tuple(np.round(p.get_x() + np.array([0.0, p.get_width()]), 6)) for p in ax.patches)
+        assert spans == [(0.5, 4.3), (28.0, 30.0)], spans
+    labels = [t.get_text() for t in am.get_legend().get_texts()]
+    assert labels[0] == "not fitted (fit 4.3-28 rad/s; structure valid from 4.3 rad/s)", labels
+    full = plot_frf_pair(frf, "p", "delta_lat", fit_range=(0.5, 30.0))  # the whole grid fitted: nothing shaded
+    assert all(not ax.patches for ax in full.axes[:3])
