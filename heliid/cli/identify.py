@@ -40,9 +40,10 @@ def _fmt(v) -> str:
 @click.option("--out", "out", type=click.Path(dir_okay=False), default="MODEL.json", show_default=True,
               help="MODEL.json to write.")
 @click.option("--segments", default=None,
-              help="Sweeps to use, comma-separated: indices, FLIGHT:INDEX, axis names, or time windows "
-                   "[FLIGHT:]AXIS@T0-T1[@F0-F1Hz] in seconds (and the sweep's band in Hz), e.g. lat@120-220@0.1-6Hz, "
-                   "for sweeps the log does not mark.")
+              help="Parts of the flights to use, comma-separated. --method freq: sweeps by index, FLIGHT:INDEX, "
+                   "axis name, or time window [FLIGHT:]AXIS@T0-T1[@F0-F1Hz] in seconds (and the sweep's band in Hz), "
+                   "e.g. lat@120-220@0.1-6Hz, for sweeps the log does not mark. Time-domain methods: time ranges "
+                   "T0-T1 in seconds, e.g. 10-40.")
 @click.option("--pairs", default=None, help="Pairs to fit, e.g. p/delta_lat,q/delta_lon (default: coherent pairs).")
 @click.option("--free", default=None, help="Parameters to identify, comma-separated (default: the structure's).")
 @click.option("--params", "params_file", type=click.Path(exists=True, dir_okay=False), default=None,
