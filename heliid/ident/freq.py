@@ -233,6 +233,9 @@ def sweep_records(flights, segments: Sequence | None = None, inputs: Sequence[st
                     raise IdentificationError(f"segment {sel}: no such flight/sweep")
                 chosen.append((fk, per_flight[fk][idx]))
             else:  # axis name
+                if re.fullmatch(r"[0-9.]+-[0-9.]+", str(sel).strip()):
+                    raise IdentificationError(f"segment {sel!r}: a sweep's time window names its axis, e.g. "
+                                              f"lat@{str(sel).strip()}")
                 hits = [(k, s) for k, s in found if s.get("axis") == str(sel).removeprefix("delta_")]
                 if not hits:
                     raise IdentificationError(f"segment {sel!r}: no sweep of that axis in the flights")

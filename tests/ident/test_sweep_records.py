@@ -194,6 +194,7 @@ def test_time_window_segments_cut_the_same_records_as_the_markers(quiet_sweep_fl
     ("3:lat@1-20", "there are 1 flights"),
     ("lat@1-20@6-0.2Hz", "0 < F0 < F1"),
     ("lat@1-20@0.2Hz", "AXIS@T0-T1"),
+    ("1-20", "names its axis, e.g. lat@1-20"),
 ])
 def test_time_window_segment_errors_are_one_line(quiet_sweep_flight, window, words):
     from heliid.ident.freq import sweep_records
