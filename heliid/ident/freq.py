@@ -168,7 +168,7 @@ def _time_window(sel: str, fl: list[tuple[str, Any]]) -> dict[str, Any]:
         raise IdentificationError(f"segment {sel!r}: a time window is [FLIGHT:]AXIS@T0-T1[@F0-F1Hz] (seconds, "
                                   "Hz), e.g. lat@120-220 or lat@120-220@0.1-6Hz")
     k = int(m.group(1) or 0)
-    axis = m.group(2).removeprefix("delta_")
+    axis = m.group(2).lower().removeprefix("delta_")
     t0, t1 = float(m.group(3)), float(m.group(4))
     if axis not in [u.removeprefix("delta_") for u in INPUTS]:
         raise IdentificationError(f"segment {sel!r}: unknown axis {axis!r} (lat, lon, ped, col)")

@@ -182,7 +182,7 @@ def test_time_window_segments_cut_the_same_records_as_the_markers(quiet_sweep_fl
     recs_f, desc_f = sweep_records([bare, bare], segments=["1:" + window])
     assert desc_f[0]["flight_index"] == 1 and len(recs_f[0]) == len(recs[0])
     assert "f_max_hz" not in desc_w[0]  # no band given: the sweep floor and ceiling rules stay open
-    _, desc_b = sweep_records([bare], segments=[window + "@0.2-6Hz"])
+    _, desc_b = sweep_records([bare], segments=[window.replace("lat", "LAT") + "@0.2-6Hz"])
     assert (desc_b[0]["f_min_hz"], desc_b[0]["f_max_hz"]) == (0.2, 6.0) == (d["f_min_hz"], d["f_max_hz"])
 
 
