@@ -18,6 +18,8 @@ half-period delay, exp(-j w T/2) at the controller rate (200 Hz: 2.5 ms), which 
 small-signal response equals (tests/model/test_simulator_vs_linearization.py); the identified delays tau_*
 are that hold. The structure's own floor (its truth-parameter response, with the hold, vs the truth) is
 printed beside the identified model's error.
+Structure limit (part of the accuracy run): whether paper9 can meet (d) on every coherent point at any
+parameters, and how far from the truth such parameters must be (``structure_limit``).
 Speed: FRFs (5 windows, 4 inputs x 9 outputs, 20 min at 200 Hz) and the 9-state fit with CR statistics,
 each against a straightforward scipy.signal.csd + scipy.optimize.least_squares baseline run here.
 FRF estimator: the pipeline's default, the instrument (joint input-output) estimate with the excitation the
@@ -175,9 +177,11 @@ def accuracy():
     # Defaults: the instrument FRF estimate (the flights log their excitation) and paper9's validity floors;
     # baselines in the same run: H1 (and for paper9 the sweep floor alone), as before.
     h1 = {"estimator": "H1"}
-    out = {"paper9": accuracy_one("paper9", params, flights, lin, prior, prior_lin),
+    out = {"paper9": accuracy_one("paper9", params, flights, lin, prior, prior_lin)}
+    structure_limit(out["paper9"], params, lin, float(flights[0].meta["controller"]["rate_hz"]))
+    out.update({
            "paper9 H1": accuracy_one("paper9", params, flights, lin, prior, prior_lin, label=" [baseline: H1, "
-                                     "sweep floor only]", structure_floor=False, **h1)}
+                                     "sweep floor only]", structure_floor=False, **h1)})
     out["hover"] = accuracy_one("hover", params, flights, lin, prior, prior_lin)
     out["hover H1"] = accuracy_one("hover", params, flights, lin, prior, prior_lin, label=" [baseline: H1]", **h1)
     out["hover (unreduced)"] = accuracy_one("hover", params, flights, lin, prior, prior_lin, reduce=False)
@@ -246,6 +250,90 @@ def scatter(n_rep: int, seed0: int = 101):
             print(f"  {n:9s} {t:9.4g} {v.mean():9.4g} {100 * (v.mean() - t) / abs(t):8.2f} "
                   f"{100 * sd / abs(t):7.2f} {100 * c.mean() / abs(t):10.2f} {sd / c.mean():7.2f} "
                   f"{abs(v.mean() - t) / sd:9.1f} {np.mean(np.abs(v - t) <= 2 * c):8.2f}  {len(v)}/{n_rep}")
+
+
+def structure_limit(res, params, lin, rate_hz: float):
+    """Can paper9 meet target (d) on *every* coherent point (coherence >= 0.8 on these flights) at any
+    parameters, and at what cost to targets (a), (b)? Two smooth epigraph problems (SLSQP) on the truth's
+    exact response (full linearization times the command hold), over every default-free parameter of paper9
+    including A_b and the delays, started at the truth:
+    1. the smallest worst error, max over points of max(|dB|, |deg| / 5) (minimax, 1 = the target's edge);
+    2. the smallest largest relative error of the reported rotor/control parameters compatible with
+       (d) <= 1 dB and <= 5 deg on every such point (non-convex: the best of several starts, a local figure;
+       Nelder-Mead on a finer grid, tried once, found 4.8 %).
+    Printed, not asserted: this is the structure's limit, which no identification can pass."""
+    from heliid.ident.structures import get_structure
+
+    truth_s = get_structure("paper9", linear=lin, params=params)
+    st = truth_s.with_values({q.name: 0.0 for q in truth_s.params if q.delay_of})
+    names = st.free_names
+    truth = dict(zip(st.names, st.vector()))
+    reported = [r["name"] for r in res.model.parameters if r["free"] and not r["name"].startswith("tau_")]
+    w = res.frf.freq_rad_s
+    hold = np.exp(-0.5j * w / rate_hz)[:, None, None]
+    T_true = _full_response(lin, res.frf.outputs, w) * hold
+    rows = [st.outputs.index(o) for o in res.frf.outputs]
+    points = []  # (frf output row, input column, mask of coherent points)
+    for p in res.fit.pairs:
+        j, i = res.frf.index(p.output, p.input)
+        points.append((j, i, res.frf.coherence[:, j, i] >= 0.8))
+
+    def errors(theta):  # [dB ..., deg / 5 ...] on every coherent point of every fitted pair
+        T = st.frequency_response(w, st.values_with(theta), outputs=rows)
+        L = np.concatenate([np.log(T[m, j, i] / T_true[m, j, i]) for j, i, m in points])
+        return np.concatenate([L.real * 8.686, np.degrees(L.imag) / 5.0])
+
+    def rel(theta):
+        v = dict(zip(st.names, st.values_with(theta)))
+        return np.array([(v[n] - truth[n]) / abs(truth[n]) for n in reported])
+
+    th0 = st.free_vector()
+    e0 = errors(th0)
+    n = len(th0)
+    scale = np.where(th0 != 0, np.abs(th0), 1e-3)  # optimise theta / scale: parameters span 1e-3..1e3
+    # 1. minimise t subject to t >= |e_k|
+    cons = [{"type": "ineq", "fun": lambda z: z[-1] - errors(z[:n] * scale)},
+            {"type": "ineq", "fun": lambda z: z[-1] + errors(z[:n] * scale)}]
+    z0 = np.append(th0 / scale, np.abs(e0).max())
+    sol1 = optimize.minimize(lambda z: z[-1], z0, constraints=cons, method="SLSQP",
+                             options={"maxiter": 500, "ftol": 1e-10})
+    th1 = sol1.x[:n] * scale
+    # 2. minimise s subject to s >= |relative error| of every reported parameter and |e_k| <= 1
+    cons2 = [{"type": "ineq", "fun": lambda z: 1.0 - errors(z[:n] * scale)},
+             {"type": "ineq", "fun": lambda z: 1.0 + errors(z[:n] * scale)},
+             {"type": "ineq", "fun": lambda z: z[-1] - rel(z[:n] * scale)},
+             {"type": "ineq", "fun": lambda z: z[-1] + rel(z[:n] * scale)}]
+    # non-convex: several starts (the minimax point, the truth, the truth perturbed), the best feasible one kept
+    rng = np.random.default_rng(0)
+    starts = [th1, th0] + [th0 * (1 + 0.03 * rng.standard_normal(n)) for _ in range(4)]
+    sol2 = None
+    for s0 in starts:
+        z0 = np.append(s0 / scale, np.abs(rel(s0)).max())
+        sol = optimize.minimize(lambda z: z[-1], z0, constraints=cons2, method="SLSQP",
+                                options={"maxiter": 500, "ftol": 1e-12})
+        feasible = np.abs(errors(sol.x[:n] * scale)).max() <= 1.0 + 1e-6
+        if feasible and (sol2 is None or sol.x[-1] < sol2.x[-1]):
+            sol2 = sol
+    th2 = sol2.x[:n] * scale
+    n_pts = sum(int(m.sum()) for _, _, m in points)
+    print("== structure limit: paper9 against the truth's exact response on the accuracy run's "
+          f"{n_pts} coherent points (coherence >= 0.8, {len(points)} fitted pairs), any parameters")
+    print(f"  at the truth: worst {np.abs(e0).max():.2f} (max of |dB| and |deg| / 5; the target is 1)")
+    print(f"  1. best worst error over every parameter: {np.abs(errors(th1)).max():.2f} ({sol1.message}); "
+          "its parameters vs the truth:")
+    r1 = rel(th1)
+    print("     " + ", ".join(f"{nm} {100 * e:+.1f} %" for nm, e in zip(reported, r1)))
+    e2 = np.abs(errors(th2)).max()
+    r2 = rel(th2)
+    print(f"  2. meeting (d) on every point (worst {e2:.3f}) needs a parameter {100 * np.abs(r2).max():.2f} % off "
+          f"the truth (the best of {len(starts)} SLSQP starts; the problem is not convex):")
+    print("     " + ", ".join(f"{nm} {100 * e:+.1f} %" for nm, e in zip(reported, r2)))
+    crs = {r["name"]: r["cr"] for r in res.model.parameters if r["name"] in reported}
+    off = {nm: abs(e) * abs(truth[nm]) / crs[nm] for nm, e in zip(reported, r2)}
+    print(f"     in CR bounds of the accuracy run: largest {max(off.values()):.0f} CR ({max(off, key=off.get)}); "
+          f"within 2 CR: {sum(v <= 2 for v in off.values())} of {len(off)}; within 5 % (target (a)): "
+          f"{int(np.sum(np.abs(r2) <= 0.05))} of {len(r2)}")
+    return sol1, sol2
 
 
 def _speed_data(minutes=20.0, fs=200.0, seed=0):
