@@ -266,7 +266,6 @@ def structure_limit(res, params, lin, rate_hz: float):
 
     truth_s = get_structure("paper9", linear=lin, params=params)
     st = truth_s.with_values({q.name: 0.0 for q in truth_s.params if q.delay_of})
-    names = st.free_names
     truth = dict(zip(st.names, st.vector()))
     reported = [r["name"] for r in res.model.parameters if r["free"] and not r["name"].startswith("tau_")]
     w = res.frf.freq_rad_s
