@@ -91,7 +91,8 @@ def _print_validation(val: dict[str, Any]) -> None:
         ("hover position max [cm]", lambda f, lin, rob, ph: ph["hover"].get("pos_h_max_cm")),
         ("roll error rms, whole flight [deg]", lambda f, lin, rob, ph: ph["whole"].get("phi_err_rms_deg")),
         ("pitch error rms, whole flight [deg]", lambda f, lin, rob, ph: ph["whole"].get("theta_err_rms_deg")),
-        ("prescribed bounds held", lambda f, lin, rob, ph: ph["whole"].get("bounds_held")),
+        ("prescribed bounds held (controller's estimate)", lambda f, lin, rob, ph: ph["whole"].get("bounds_held")),
+        ("true state outside the bounds [s]", lambda f, lin, rob, ph: ph["whole"].get("bounds_true_outside_s")),
         ("touchdown speed [m/s]", lambda f, lin, rob, ph: ph["landing"].get("touchdown_speed_m_s")),
     ]
     names = list(val.get("flights", {}))

@@ -87,6 +87,16 @@ def command_offsets(spec: Any) -> dict[str, float]:
     return {}
 
 
+def outer_slopes(controller: Any) -> list[float] | None:
+    """The outer loop's slopes m_i (1/s, eq. 26) of a flyable heliid.control controller, else None (the
+    prescribed bounds are then judged from the controller's own logged e_i only)."""
+    try:
+        m = controller.design["outer"]["m"]
+        return [float(v) for v in m] if len(m) == 3 else None
+    except (AttributeError, KeyError, TypeError):
+        return None
+
+
 def main_hover_phase(phases: list[dict[str, Any]]) -> dict[str, Any] | None:
     """The longest hover-kind phase (the paper's 20-minute hold), else the 'whole' row."""
     hov = [p for p in phases if p.get("kind") in ("hover", "flight") and p.get("flown")]
@@ -112,6 +122,10 @@ def _flight_checks(name: str, failure, phases, overrides) -> list[Check]:
         if ph.get("bounds_held") is not None and ph["phase"] != "whole":
             out.append(check("prescribed_bounds_held", 1.0 if ph["bounds_held"] else 0.0, f"{name} {ph['phase']}",
                              overrides))
+        if ph.get("bounds_true_held") is not None and ph["phase"] != "whole":
+            out.append(check("prescribed_bounds_held_true_state", 1.0 if ph["bounds_true_held"] else 0.0,
+                             f"{name} {ph['phase']} (max abs(e) {ph['bounds_true_max_abs_e']:.2f}, "
+                             f"{ph['bounds_true_outside_s']:.2f} s outside)", overrides))
     return out
 
 
@@ -143,7 +157,8 @@ def fly_scenario(scenario: Scenario | str, controllers: dict[str, Any], params=N
         tabs = res.tables
         phases = phase_metrics(tabs["truth"], tabs["actuators"], ref, tabs.get("controller"),
                                list(sc.manoeuvre.segments), sc.duration_s, res.failure, u_min, u_max,
-                               params.skid_height, command_offsets=command_offsets(controllers[name]))
+                               params.skid_height, command_offsets=command_offsets(controllers[name]),
+                               outer_m=outer_slopes(flyable[name]))
         keep = {k: _decimate(tabs[k], keep_rate_hz) for k in ("truth", "controller") if k in tabs}
         out[name] = FlightOutcome(name, res.failure, phases, _flight_checks(name, res.failure, phases, overrides),
                                   keep, list(sc.manoeuvre.segments))

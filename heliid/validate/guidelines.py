@@ -38,6 +38,8 @@ GUIDELINES: dict[str, Guideline] = {g.name: g for g in [
     Guideline("touchdown_speed_m_s", 0.5, "<=", "m/s", "gentle skid landing (heliid default; the simulator "
               "counts > 2 m/s as a crash)"),
     Guideline("prescribed_bounds_held", 1.0, ">=", "", "eqs. 26-29: the outer loop's |e_i| < 1 throughout"),
+    Guideline("prescribed_bounds_held_true_state", 1.0, ">=", "", "eqs. 26-29 on the simulator's true state: "
+              "|e_i| < 1 throughout, as the paper's bounds promise (the controller sees only its estimate)"),
     Guideline("hinf_design_channel", math.nan, "<=", "", "eq. 21 on this model: ||T_wz|| not above the design gamma"),
     Guideline("hinf_wind_to_attitude_rates", math.nan, "<=", "", "reported (no default limit; give one in overrides)"),
 ]}

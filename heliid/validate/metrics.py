@@ -20,18 +20,21 @@ Definitions (docs/validation.md):
 - prescribed bounds (eqs. 26-29): the outer loop's normalised errors e_i = (eps_v + m eps_p) / tau_i(t)
   must stay in (-1, 1); read from logged ``e_x, e_y, e_z`` channels, None when not logged. A controller
   that clamps e logs a cumulative ``bound_violations`` count: held also needs no new violation in the phase.
+  These are the controller's own errors, from its navigation estimate. On the simulator the same e_i is also
+  formed from the *true* state (``outer_m`` the slopes m_i; the logged tau_i(t) and reference): the
+  prescribed performance the helicopter actually flew (``bounds_true_*``: max |e_i|, seconds outside).
 - touchdown speed: descent speed (m/s) when the CG first comes down to skid height + 1 cm in landing.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
 
-__all__ = ["phase_metrics", "flight_phases", "ATT_CMD_CHANNELS", "BOUND_CHANNELS"]
+__all__ = ["phase_metrics", "flight_phases", "true_bound_errors", "ATT_CMD_CHANNELS", "BOUND_CHANNELS"]
 
 #: logged controller channel names accepted as the roll/pitch/yaw commands (first match wins)
 ATT_CMD_CHANNELS = {"phi": ("phi_cmd", "phi_out", "phi_ref"), "theta": ("theta_cmd", "theta_out", "theta_ref"),
@@ -62,6 +65,41 @@ def flight_phases(segments: list[dict[str, Any]], duration_s: float) -> list[dic
     return out
 
 
+#: what the true-state bounds need from the controller log: performance functions and the reference
+TRUE_BOUND_CONTROLLER = ("tau_x", "tau_y", "tau_z", "ref_pos_n", "ref_pos_e", "ref_pos_d", "ref_vel_n",
+                         "ref_vel_e", "ref_vel_d")
+TRUE_BOUND_TRUTH = ("pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d", "psi")
+
+
+def true_bound_errors(truth: pd.DataFrame, controller: pd.DataFrame | None,
+                      outer_m: Sequence[float]) -> np.ndarray | None:
+    """e_i = (eps_vi + m_i eps_pi) / tau_i(t) (eq. 26) from the TRUE position and velocity, [3, n] at the
+    controller's log times: NED errors against the logged reference, rotated into the heading frame by the
+    true heading (the controller uses its measured one; ERRATA row 31), over the logged tau_i(t). NaN where
+    the outer loop is not engaged (logged ``engaged`` = 0). None when a channel is missing."""
+    if controller is None or not all(c in controller for c in TRUE_BOUND_CONTROLLER) \
+            or not all(c in truth for c in TRUE_BOUND_TRUTH) or len(controller) == 0:
+        return None
+    ct = controller["time"].to_numpy()
+    tt = truth["time"].to_numpy()
+    at = {c: np.interp(ct, tt, truth[c].to_numpy()) for c in TRUE_BOUND_TRUTH if c != "psi"}
+    psi = np.interp(ct, tt, np.unwrap(truth["psi"].to_numpy()))
+    eps_p = np.stack([at[f"pos_{a}"] - controller[f"ref_pos_{a}"].to_numpy() for a in "ned"])
+    eps_v = np.stack([at[f"vel_{a}"] - controller[f"ref_vel_{a}"].to_numpy() for a in "ned"])
+    c, s = np.cos(psi), np.sin(psi)
+
+    def heading_frame(x):  # NED -> heading frame (x forward, y right, z down)
+        return np.stack([c * x[0] + s * x[1], -s * x[0] + c * x[1], x[2]])
+
+    tau = np.stack([controller[f"tau_{a}"].to_numpy() for a in "xyz"])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = (heading_frame(eps_v) + np.asarray(outer_m, dtype=float)[:, None] * heading_frame(eps_p)) / tau
+    if "engaged" in controller:
+        e[:, controller["engaged"].to_numpy() <= 0] = np.nan
+    e[~np.isfinite(e)] = np.nan
+    return e
+
+
 def _interp(df: pd.DataFrame, col: str, t: np.ndarray) -> np.ndarray:
     return np.interp(t, df["time"].to_numpy(), df[col].to_numpy())
 
@@ -79,11 +117,14 @@ def _peak(x) -> float:
 def phase_metrics(truth: pd.DataFrame, actuators: pd.DataFrame, reference: pd.DataFrame,
                   controller: pd.DataFrame | None, segments: list[dict[str, Any]], duration_s: float,
                   failure: dict | None = None, u_min=None, u_max=None, skid_height_m: float = 0.20,
-                  settle_s: float = 5.0, command_offsets: dict[str, float] | None = None) -> list[dict[str, Any]]:
+                  settle_s: float = 5.0, command_offsets: dict[str, float] | None = None,
+                  outer_m: Sequence[float] | None = None) -> list[dict[str, Any]]:
     """One dict of metrics per flight phase (and one 'whole' row over the flown time).
 
     command_offsets : rad added to a logged ``*_out`` command that is a deviation from trim (heliid.control's
     state-feedback controllers log eq. 32's outputs in the inner loop's trim-deviation coordinates).
+    outer_m : the outer loop's slopes m_x, m_y, m_z (1/s, eq. 26): with them the prescribed bounds are also
+    evaluated on the true state (``bounds_true_*``).
     """
     t_end = float(failure["time"]) if failure else float(duration_s)
     phases = flight_phases(segments, duration_s)
@@ -91,6 +132,7 @@ def phase_metrics(truth: pd.DataFrame, actuators: pd.DataFrame, reference: pd.Da
     has_cmd = {ax: next((c for c in ATT_CMD_CHANNELS[ax] if controller is not None and c in controller), None)
                for ax in ATT_CMD_CHANNELS}
     bound_cols = [c for c in BOUND_CHANNELS if controller is not None and c in controller]
+    e_true = true_bound_errors(truth, controller, outer_m) if outer_m is not None else None
     tt = truth["time"].to_numpy()
     rows = []
     for ph in phases:
@@ -174,6 +216,15 @@ def phase_metrics(truth: pd.DataFrame, actuators: pd.DataFrame, reference: pd.Da
             row["bounds_held"] = held
         else:
             row["bounds_held"] = None
+        if e_true is not None:
+            ct = controller["time"].to_numpy()
+            mc = (ct >= a) & (ct < b) & np.all(np.isfinite(e_true), axis=0)
+            if mc.any():
+                ae = np.max(np.abs(e_true[:, mc]), axis=0)
+                dt = np.diff(ct, append=ct[-1] + (ct[-1] - ct[-2] if ct.size > 1 else 0.0))
+                row["bounds_true_max_abs_e"] = float(ae.max())
+                row["bounds_true_outside_s"] = float(np.sum(dt[mc][ae >= 1.0]))
+                row["bounds_true_held"] = bool(ae.max() < 1.0)
         # touchdown
         if ph["kind"] == "landing":
             h = -truth["pos_d"].to_numpy()[m]

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from heliid.validate.flight import command_offsets, load_flyable, main_hover_phase, reference_table
+from heliid.validate.flight import command_offsets, load_flyable, main_hover_phase, outer_slopes, reference_table
 
 __all__ = ["PERTURBATION", "perturb_params", "make_cases", "fly_cases", "summarize_campaign"]
 
@@ -81,13 +81,14 @@ def fly_cases(cases: list[dict]) -> list[dict]:
         ctrl = _controller(c["controller_spec"], nominal)  # designed on the nominal helicopter
         batch.append({"params": p, "manoeuvre": sc.manoeuvre, "wind": sc.wind, "controller": ctrl,
                       "duration_s": sc.duration_s, "seed": int(c["seed"])})
-        meta.append((sc, p))
+        meta.append((sc, p, ctrl))
     out = []
-    for res, (sc, p), c in zip(simulate_batch(batch), meta, cases):
+    for res, (sc, p, ctrl), c in zip(simulate_batch(batch), meta, cases):
         u_min, u_max = actuator_limits(p)
         ph = phase_metrics(res.tables["truth"], res.tables["actuators"], reference_table(sc),
                            res.tables.get("controller"), list(sc.manoeuvre.segments), sc.duration_s, res.failure,
-                           u_min, u_max, p.skid_height, command_offsets=command_offsets(c["controller_spec"]))
+                           u_min, u_max, p.skid_height, command_offsets=command_offsets(c["controller_spec"]),
+                           outer_m=outer_slopes(ctrl))
         main = main_hover_phase(ph) or {}
         row = {"failed": res.failed, "failure_time_s": None if not res.failed else float(res.failure["time"]),
                "failure_cause": None if not res.failed else str(res.failure["cause"]), "phase": main.get("phase")}

@@ -255,7 +255,9 @@ def _robust_and_rest(res, figs, out) -> None:
             ("phi_err_peak_deg", "phi peak"), ("theta_err_peak_deg", "theta peak"),
             ("pos_h_rms_cm", "pos rms [cm]"), ("pos_h_max_cm", "pos max [cm]"), ("pos_v_rms_cm", "height rms [cm]"),
             ("height_overshoot_cm", "height OS [cm]"), ("heading_overshoot_pct", "heading OS [%]"),
-            ("saturation_s", "sat. [s]"), ("bounds_held", "bounds held"), ("touchdown_speed_m_s", "touchdown [m/s]")]
+            ("saturation_s", "sat. [s]"), ("bounds_held", "bounds held"),
+            ("bounds_true_max_abs_e", "true max abs(e)"), ("bounds_true_outside_s", "true outside [s]"),
+            ("touchdown_speed_m_s", "touchdown [m/s]")]
     for n, fl in res.get("flights", {}).items():
         status = ("FAILED at t = {:.2f} s: {}".format(fl["failure"]["time"], fl["failure"]["cause"])
                   if fl.get("failure") else "completed")

@@ -80,6 +80,46 @@ def test_commanded_attitude_and_prescribed_bounds_from_controller_log():
     assert rows["landing"]["bounds_max_abs_e"] == pytest.approx(1.2)
 
 
+def test_prescribed_bounds_on_the_true_state_see_what_the_controller_estimate_missed():
+    """The controller logs e_i from its estimate (held throughout); the true state leaves the funnel for
+    0.5 s in hover_2. e_i = (eps_v + m eps_p) / tau (eq. 26) in the heading frame: at heading 90 deg (east)
+    a north error lies on the heading frame's -y axis."""
+    truth, act, ref = _tables()
+    t = truth["time"].to_numpy()
+    n = t.size
+    for c in ("vel_n", "vel_e"):
+        truth[c] = 0.0
+    tau = np.full(n, 0.5)
+    ctrl = pd.DataFrame({"time": t, "e_x": np.zeros(n), "e_y": np.zeros(n), "e_z": np.zeros(n),
+                         "tau_x": tau, "tau_y": tau, "tau_z": tau, "engaged": (t >= 1.0).astype(float),
+                         **{f"ref_{k}": ref[k].to_numpy() for k in ("pos_n", "pos_e", "pos_d")},
+                         "ref_vel_n": np.zeros(n), "ref_vel_e": np.zeros(n), "ref_vel_d": np.zeros(n)})
+    m = [2.0, 2.0, 4.0]
+    # hover_2 (25-30 s, heading 90 deg): 0.2 m north for 0.5 s -> heading-frame y error -0.2 m: e_y = -0.8;
+    # 0.3 m -> e_y = -1.2 (outside) for the next 0.5 s
+    truth.loc[(t >= 27.0) & (t < 27.5), "pos_n"] = 0.2
+    truth.loc[(t >= 27.5) & (t < 28.0), "pos_n"] = 0.3
+    truth.loc[(t >= 30.0) & (t < 31.0), "pos_d"] = -1.0 - 0.1  # landing: 0.1 m high -> e_z = -0.8
+    down = t >= 31.0  # then the descent follows its reference exactly
+    ctrl.loc[down, "ref_pos_d"] = truth.loc[down, "pos_d"]
+    ctrl.loc[down, "ref_vel_d"] = truth.loc[down, "vel_d"]
+    rows = {r["phase"]: r for r in phase_metrics(truth, act, ref, ctrl, SEGS, 40.0, outer_m=m)}
+    h2 = rows["hover_2"]
+    assert h2["bounds_held"] is True  # the controller's own view
+    assert h2["bounds_true_held"] is False
+    assert h2["bounds_true_max_abs_e"] == pytest.approx(1.2, rel=1e-6)
+    assert h2["bounds_true_outside_s"] == pytest.approx(0.5, abs=0.011)
+    # hover (heading 0): 3 cm north, 4 cm east of the reference -> e_x = 2 * 0.03 / 0.5, e_y = 2 * 0.04 / 0.5
+    assert rows["hover"]["bounds_true_held"] is True
+    assert rows["hover"]["bounds_true_max_abs_e"] == pytest.approx(0.16, rel=1e-6)
+    assert rows["landing"]["bounds_true_max_abs_e"] == pytest.approx(0.8, rel=1e-6)
+    # without the slopes the true-state figures are not formed (a real flight has no truth to form them on)
+    assert "bounds_true_held" not in phase_metrics(truth, act, ref, ctrl, SEGS, 40.0)[3]
+    # before engagement (t < 1 s) the outer loop holds no funnel: a huge truth error there is not counted
+    truth.loc[t < 0.5, "pos_d"] = -3.0
+    assert phase_metrics(truth, act, ref, ctrl, SEGS, 40.0, outer_m=m)[0]["bounds_true_held"] is True
+
+
 def test_failed_flight_is_cut_at_the_failure_time():
     truth, act, ref = _tables()
     keep = truth["time"] < 22.0

@@ -130,3 +130,37 @@ def test_a_model_file_given_as_controller_is_a_one_line_error(designs, tmp_path)
     assert r.exit_code == 2
     err = (r.stderr or r.output).strip()
     assert "heliid.controller" in err and len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_true_state_funnel_equals_the_controllers_own_with_perfect_sensors(designs):
+    """validate's e_i from the true state (metrics.true_bound_errors) against the compiled controller's own
+    e_i (eq. 26, heading frame, from its navigation filter): with perfect, latency-free sensors the two are
+    the same quantity, so they agree (measured 0.007 of the funnel); with the default RTK-grade sensors the
+    controller's estimate is off by a large share of the funnel (measured 0.86 on z), which only the
+    true-state figure can show."""
+    from heliid.control import load_controller
+    from heliid.model import HelicopterParams
+    from heliid.sim import build_manoeuvre, simulate
+    from heliid.sim.sensors import SensorConfig
+    from heliid.sim.wind import fan_gust
+    from heliid.validate.flight import outer_slopes
+    from heliid.validate.metrics import true_bound_errors
+
+    ctrl = load_controller(designs[1]["hinf_ppc"])
+    assert outer_slopes(ctrl) == list(json.loads(designs[1]["hinf_ppc"].read_text())["outer"]["m"])
+    # the paper's profile: take-off, turn to 273.5 deg (so the heading-frame rotation is tested), hover, landing
+    man = build_manoeuvre("paper_profile", duration_s=40.0)
+    wind = fan_gust(peak_m_s=3.0, t_on_s=10.0, ramp_s=2.0, hold_s=20.0, duration_s=40.0, seed=1)
+    diff = {}
+    for label, sens in (("perfect", SensorConfig(noise=False, gps_latency_s=0.0, attitude_latency_s=0.0)),
+                        ("default", SensorConfig())):
+        r = simulate(HelicopterParams.paper(), man, wind=wind, controller=ctrl, seed=3, sensors=sens)
+        assert not r.failed, r.failure
+        ct = r.tables["controller"]
+        e = true_bound_errors(r.tables["truth"], ct, outer_slopes(ctrl))
+        live = np.all(np.isfinite(e), axis=0)
+        assert live.sum() > 0.8 * len(ct)  # engaged once off the ground
+        diff[label] = np.abs(e - ct[["e_x", "e_y", "e_z"]].to_numpy().T)[:, live].max(axis=1)
+        assert np.abs(ct[["e_x", "e_y", "e_z"]].to_numpy()[live]).max() > 0.5  # the gust loads the funnel
+    assert diff["perfect"].max() < 0.02, diff
+    assert diff["default"][2] > 0.1, diff
