@@ -73,27 +73,41 @@ def load_flyable(spec: Any, params=None, hover_height_m: float = 0.65):
     raise ArtifactError(f"cannot fly a {type(spec).__name__}: give a Controller, a CONTROLLER.json or 'stabilizer'")
 
 
+def _design_of(spec: Any) -> Any:
+    """The design record (mapping with ``kind``, ``trim``, ``outer``) of a controller given as a CONTROLLER.json
+    path, a ControllerDesign, or a flyable controller loaded from one; None for anything else."""
+    if isinstance(spec, (str, os.PathLike)):
+        if str(spec) == "stabilizer":
+            return None
+        try:
+            return json.loads(Path(spec).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+    return getattr(spec, "design", spec if hasattr(spec, "kind") else None)
+
+
 def command_offsets(spec: Any) -> dict[str, float]:
-    """Trim roll/pitch (rad) of a state-feedback CONTROLLER.json, whose logged phi_out/theta_out are deviations."""
-    if not isinstance(spec, (str, os.PathLike)) or str(spec) == "stabilizer":
-        return {}
+    """Trim roll/pitch (rad) of a state-feedback controller (CONTROLLER.json path, design or loaded controller),
+    whose logged phi_out/theta_out are deviations from it."""
+    d = _design_of(spec)
     try:
-        d = json.loads(Path(spec).read_text(encoding="utf-8"))
-        if d.get("kind") in ("hinf_ppc", "lqr"):
+        kind = d.get("kind") if isinstance(d, dict) else getattr(d, "kind", None)
+        if kind in ("hinf_ppc", "lqr"):
             x = d["trim"]["x"]
             return {"phi": float(x["phi"]), "theta": float(x["theta"])}
-    except (OSError, ValueError, KeyError, TypeError):
+    except (KeyError, TypeError, ValueError):
         pass
     return {}
 
 
 def outer_slopes(controller: Any) -> list[float] | None:
-    """The outer loop's slopes m_i (1/s, eq. 26) of a flyable heliid.control controller, else None (the
-    prescribed bounds are then judged from the controller's own logged e_i only)."""
+    """The outer loop's slopes m_i (1/s, eq. 26) of a heliid.control state-feedback controller (path, design or
+    loaded controller), else None (the prescribed bounds are then judged from its own logged e_i only)."""
+    d = _design_of(controller)
     try:
-        m = controller.design["outer"]["m"]
+        m = d["outer"]["m"]
         return [float(v) for v in m] if len(m) == 3 else None
-    except (AttributeError, KeyError, TypeError):
+    except (KeyError, TypeError, ValueError):
         return None
 
 

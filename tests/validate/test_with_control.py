@@ -164,3 +164,22 @@ def test_true_state_funnel_equals_the_controllers_own_with_perfect_sensors(desig
         assert np.abs(ct[["e_x", "e_y", "e_z"]].to_numpy()[live]).max() > 0.5  # the gust loads the funnel
     assert diff["perfect"].max() < 0.02, diff
     assert diff["default"][2] > 0.1, diff
+
+
+def test_trim_offsets_and_slopes_read_alike_from_path_design_and_loaded_controller(designs):
+    """fly_scenario takes a CONTROLLER.json path, a design or a loaded controller: the trim attitude that turns
+    the logged phi_out/theta_out deviations into absolute commands, and the outer loop's slopes, must be found
+    in all three (with a loaded controller the roll error once carried the 4 deg trim roll)."""
+    from heliid.control import load_controller
+    from heliid.control.artifact import ControllerDesign
+    from heliid.validate.flight import command_offsets, outer_slopes
+
+    _, paths = designs
+    d = json.loads(paths["hinf_ppc"].read_text())
+    want = {"phi": d["trim"]["x"]["phi"], "theta": d["trim"]["x"]["theta"]}
+    assert abs(want["phi"]) > np.radians(2.0)  # hover trim leans against the tail rotor
+    for spec in (paths["hinf_ppc"], ControllerDesign.load(paths["hinf_ppc"]), load_controller(paths["hinf_ppc"])):
+        assert command_offsets(spec) == pytest.approx(want), type(spec)
+        assert outer_slopes(spec) == pytest.approx(d["outer"]["m"]), type(spec)
+    for spec in (paths["pid"], load_controller(paths["pid"]), "stabilizer"):
+        assert command_offsets(spec) == {} and outer_slopes(spec) is None, spec
