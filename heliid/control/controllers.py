@@ -63,7 +63,10 @@ class StateFeedbackController(Controller):
             _put(prm, P, "skid", d["skid_height_m"])
             _put(prm, P, "gcol_drop", d["ground"]["collective_drop_rad"])
             _put(prm, P, "gcol_tau", d["ground"]["time_constant_s"])
-            _put(prm, P, "nav_L", d["navigation"]["L"], 4)
+            nav_l = np.asarray(d["navigation"]["L"], dtype=float).ravel()
+            if nav_l.size == 4:  # files before per-axis gains (2026-12-12): one 2x2 gain for every axis
+                nav_l = np.tile(nav_l, 3)
+            _put(prm, P, "nav_L", nav_l, fl.NAV_GAIN_SIZE)
         except (KeyError, TypeError, ValueError) as exc:
             raise ArtifactError(f"controller file lacks or mis-sizes {exc}", where=d.kind) from None
         if not np.all(np.isfinite(prm)):

@@ -22,7 +22,7 @@ from heliid.control.norms import hinf_norm
 from heliid.control.outer import OuterLoopSettings, check_outer_settings
 from heliid.control.weights import bryson_weights
 from heliid.errors import ArtifactError, SynthesisError
-from heliid.sim.navigation import DEFAULT_NAVIGATION, navigation_gain
+from heliid.sim.navigation import DEFAULT_NAVIGATION, navigation_gains
 
 __all__ = ["synthesize", "PAPER9_STATES", "ATTITUDE_INPUTS", "feedforward_gain", "kalman_observer",
            "discrete_attitude_controller", "pole_table"]
@@ -39,6 +39,17 @@ KINDS = ("hinf_ppc", "lqr", "pid")
 #: error only (servo saturation in a fast turn, gyro bias), so the filter corrects it slowly, from r.
 DEFAULT_OBSERVER = {"gust_m_s": 1.0, "flap_rad": 0.005, "yaw_int_rad": 1e-4, "rate_rad_s": 0.05,
                     "attitude_noise_rad": math.radians(0.1), "gyro_noise_rad_s": 0.005}
+
+#: the flight controllers' navigation filter (heliid.sim.navigation): the accelerometer prediction's error
+#: density per NED axis, m/s^2/sqrt(Hz). The simulator's stabilizer keeps DEFAULT_NAVIGATION's 0.3 for every
+#: axis, far above what its IMU gives (0.05 m/s^2 white at 200 Hz is 0.0035, the 0.1 deg attitude error tilts
+#: gravity by 0.017 m/s^2, plus a 0.02 m/s^2 bias the filter does not estimate): with 0.3 the filter follows
+#: each 10 Hz RTK fix (velocity gain 0.81 per fix), which steps e_i (eq. 26) by up to 0.3 of the funnel. Paper
+#: scenario, 20-min hover, H-inf on the demo's model, seeds 0-4 and 7: 0.3 everywhere left the controller's
+#: own funnel on 4 of 6 seeds (52 clamped steps; the true state 1.9 s outside in all), 0.05 / 0.05 / 0.03 on
+#: none (0.5 s); height RMS 3.03 -> 3.24 cm, horizontal 5.79 -> 6.10 cm, roll error 0.42 -> 0.32 deg.
+#: Lower (0.01) lets the unestimated bias through (height RMS up to 4.8 cm on one seed).
+CONTROLLER_NAVIGATION = {**DEFAULT_NAVIGATION, "accel_psd_m_s2": [0.05, 0.05, 0.03]}
 
 
 # ----------------------------------------------------------------- model access
@@ -311,7 +322,7 @@ def synthesize(model, kind: str = "hinf_ppc", gamma_margin: float = 1.2, gamma: 
     ocfg_s = OuterLoopSettings.from_dict(ocfg)
     check_outer_settings(ocfg_s)
     obs_cfg = {**DEFAULT_OBSERVER, **config.get("observer", {})}
-    nav_cfg = {**DEFAULT_NAVIGATION, **config.get("navigation", {})}
+    nav_cfg = {**CONTROLLER_NAVIGATION, **config.get("navigation", {})}
     Cm = np.zeros((len(MEASURED), 9))
     for k, s in enumerate(MEASURED):
         Cm[k, PAPER9_STATES.index(s)] = 1.0
@@ -329,7 +340,9 @@ def synthesize(model, kind: str = "hinf_ppc", gamma_margin: float = 1.2, gamma: 
         "closed_loop_poles": pole_table(poles),
         "outer": ocfg_s.to_dict(),
         "navigation": {"kind": "per-axis GPS/accelerometer Kalman filter (predict at the controller rate, "
-                                "correct on each new GPS sample)", "L": navigation_gain(nav_cfg), "settings": nav_cfg},
+                                "correct on each new GPS sample); L per NED axis (north, east, down) "
+                                "[[Lpp, Lpv], [Lvp, Lvv]]",
+                       "L": navigation_gains(nav_cfg), "settings": nav_cfg},
         "observer": {"kind": "steady-state discrete Kalman filter (ZOH model, measured phi theta p q r psi)",
                      "measured": MEASURED, "Cm": Cm, "L": L, "settings": obs_cfg},
         "discrete": {"rate_hz": float(rate_hz), "method": "zoh (scipy.signal.cont2discrete)", "Ad": Ad, "Bd": Bd,

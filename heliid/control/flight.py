@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from heliid.sim.controller import STEP_SIGNATURE
-from heliid.sim.navigation import NAV_STATE_SIZE, navigation_update
+from heliid.sim.navigation import NAV_GAIN_SIZE, NAV_STATE_SIZE, navigation_update
 
 
 # ----------------------------------------------------------------- prescribed-performance loop (eqs. 26-32)
@@ -127,7 +127,7 @@ SF_PARAMS, SF_NPARAMS = _layout([
     ("m", 3), ("c", 3), ("k", 3), ("p", 3), ("tau_inf", 3), ("tau0_min", 3), ("int_max", 3),
     ("e_max", 1), ("tau0_factor", 1), ("tilt_max", 1), ("spec_min", 1), ("spec_max", 1), ("g", 1),
     ("spec_trim", 1), ("z_col", 1), ("h", 1), ("skid", 1), ("gcol_drop", 1), ("gcol_tau", 1),
-    ("nav_L", 4),
+    ("nav_L", NAV_GAIN_SIZE),
 ])
 SF_LOG = ["phi_out", "theta_out", "psi_out", "delta_col", "e_x", "e_y", "e_z", "tau_x", "tau_y", "tau_z",
           "bound_violations", "first_violation_t", "a_s_est", "b_s_est", "yaw_int_est", "engaged", "tau0_raised"]

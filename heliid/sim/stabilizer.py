@@ -33,7 +33,7 @@ from scipy.linalg import expm, solve_continuous_are
 
 from heliid.errors import SynthesisError
 from heliid.sim.controller import STEP_SIGNATURE, Controller
-from heliid.sim.navigation import DEFAULT_NAVIGATION, NAV_STATE_SIZE, navigation_gain, navigation_update
+from heliid.sim.navigation import DEFAULT_NAVIGATION, NAV_GAIN_SIZE, NAV_STATE_SIZE, navigation_gains, navigation_update
 
 MEASURED = ("pos_n", "pos_e", "pos_d", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
 N_X, N_M, N_U, N_Z = 23, 12, 11, 4
@@ -47,8 +47,9 @@ O_H = O_BD + N_U * (N_M + 4)  # controller period (s)
 O_ZMAX = O_H + 1              # integrator clamps (4)
 O_SKID = O_ZMAX + N_Z         # skid height (m): reference at or below it = on the ground
 O_GCOL = O_SKID + 1           # collective reduction on the ground (rad) and its time constant (s)
-O_NAV = O_GCOL + 2            # navigation filter: gravity (m/s^2), its Kalman gain (4), on (1.0) / off (0.0)
-N_PARAMS = O_NAV + 6
+O_NAV = O_GCOL + 2            # navigation filter: gravity (m/s^2), its Kalman gains (NAV_GAIN_SIZE), on / off
+O_NAV_ON = O_NAV + 1 + NAV_GAIN_SIZE  # 1.0: fly the navigation filter, 0.0: raw GPS
+N_PARAMS = O_NAV_ON + 1
 # controller state: [integrators (4), ground collective reduction (1), observer of x_u (11), navigation filter
 # (NAV_STATE_SIZE)], then the step's scratch (error vector dx (27), du (4), next observer state (11)): no
 # allocation per controller tick
@@ -79,7 +80,7 @@ def lqr_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - compiled
     psi = meas[8]
     c, s = math.cos(psi), math.sin(psi)
     h = prm[O_H]
-    if prm[O_NAV + 5] != 0.0:
+    if prm[O_NAV_ON] != 0.0:
         # position and velocity from the navigation filter, not the raw 10 Hz GPS (heliid.sim.navigation)
         navigation_update(meas, state, S_NAV, prm, O_NAV + 1, h, prm[O_NAV])
         nv = S_NAV
@@ -234,8 +235,8 @@ class BaselineStabilizer(Controller):
         prm[O_GCOL + 1] = 1.0
         self.navigation = {**DEFAULT_NAVIGATION, **(navigation or {})}
         prm[O_NAV] = params.g
-        prm[O_NAV + 1:O_NAV + 5] = navigation_gain(self.navigation).ravel()
-        prm[O_NAV + 5] = 1.0 if navigation_filter else 0.0
+        prm[O_NAV + 1:O_NAV_ON] = navigation_gains(self.navigation).ravel()
+        prm[O_NAV_ON] = 1.0 if navigation_filter else 0.0
         self.navigation_filter = bool(navigation_filter)
         self._ground_drop = ground_collective_drop
         self._params = prm

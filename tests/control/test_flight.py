@@ -84,3 +84,27 @@ def test_takeoff_and_landing(kind):
     turned = (t > 24.0) & (t < 30.0)  # hover after the turn, before the landing starts
     assert np.abs(tr["psi"].to_numpy()[turned] - np.radians(273.5 - 360)).max() < 0.1  # turned to 273.5 deg
     assert h[-1] < 0.21  # landed again (standing on the skids, CG 0.20 m above ground)
+
+
+def test_navigation_filter_does_not_step_the_funnel_at_each_gps_fix(physical_model):
+    """The controllers' navigation filter (design.CONTROLLER_NAVIGATION, 0.05 / 0.05 / 0.03 m/s^2/sqrt(Hz))
+    against the stabilizer's 0.3 on every axis, same 3 m/s fan-gust hover: with 0.3 the estimate follows each
+    10 Hz RTK fix and e_i (eq. 26) jumps by up to 0.61 of the funnel between logged steps (z); the default
+    keeps those steps below 0.25 (measured 0.16) and e_z's peak lower (0.77 against 0.95)."""
+    from heliid.model import HelicopterParams
+    from heliid.sim import simulate
+    from heliid.sim.wind import fan_gust
+
+    wind = fan_gust(peak_m_s=3.0, t_on_s=2.0, ramp_s=2.0, hold_s=6.0, duration_s=16.0, seed=1)
+    out = {}
+    for label, cfg in (("default", {}), ("stabilizer's", {"navigation": {"accel_psd_m_s2": 0.3}})):
+        d = synthesize(physical_model, kind="hinf_ppc", config=cfg)
+        r = simulate(HelicopterParams.paper(), "hover", wind=wind, controller=load_controller(d), duration_s=16.0,
+                     seed=3)
+        assert not r.failed, r.failure
+        ct = r.tables["controller"]
+        e = ct[["e_x", "e_y", "e_z"]].to_numpy()[ct["engaged"].to_numpy() > 0]
+        out[label] = (np.abs(np.diff(e, axis=0)).max(axis=0), np.abs(e).max(axis=0))
+    assert np.all(out["default"][0] < 0.25), out
+    assert out["stabilizer's"][0][2] > 0.4, out  # the control case: the former filter does step the funnel
+    assert out["default"][1][2] < out["stabilizer's"][1][2] - 0.1, out

@@ -13,7 +13,13 @@ import numpy as np
 
 from heliid.model import HelicopterParams, trim
 from heliid.sim import BaselineStabilizer, manoeuvres, simulate
-from heliid.sim.navigation import DEFAULT_NAVIGATION, navigation_gain
+from heliid.sim.navigation import (
+    DEFAULT_NAVIGATION,
+    NAV_GAIN_SIZE,
+    navigation_gain,
+    navigation_gains,
+    navigation_update,
+)
 from heliid.sim.stabilizer import S_NAV, lqr_step
 
 PAPER = HelicopterParams.paper()
@@ -113,3 +119,27 @@ def test_still_air_hover_does_not_shake_on_gps_noise():
     az_r, w_r, _ = spread(False)
     assert az_f < 1.0 and w_f < 0.1 and dh_f < 0.1
     assert az_r > 3 * az_f and w_r > 3 * w_f
+
+
+def test_each_axis_is_corrected_with_its_own_gain():
+    """Per-axis gains (north, east, down): one GPS update of a known innovation moves each axis's position and
+    velocity by exactly its own 2x2 gain times that innovation; a scalar psd gives three equal gains."""
+    cfg = {**DEFAULT_NAVIGATION, "accel_psd_m_s2": [0.3, 0.1, 0.03]}
+    L = navigation_gains(cfg)
+    assert L.shape == (3, 2, 2) and L.size == NAV_GAIN_SIZE
+    for i, q in enumerate((0.3, 0.1, 0.03)):
+        np.testing.assert_allclose(L[i], navigation_gain({**DEFAULT_NAVIGATION, "accel_psd_m_s2": q}), rtol=1e-12)
+    assert L[2, 1, 1] < 0.5 * L[0, 1, 1]  # a smaller prediction error trusts the GPS velocity less
+    one = navigation_gain(DEFAULT_NAVIGATION)
+    np.testing.assert_array_equal(navigation_gains(DEFAULT_NAVIGATION), np.stack([one] * 3))
+    prm = np.concatenate([[0.0], L.ravel()])
+    state = np.zeros(13)
+    meas = np.zeros(16)
+    meas[12:15] = [0.0, 0.0, -9.81]  # level, at rest: the prediction stays put
+    navigation_update(meas, state, 0, prm, 1, 0.005, 9.81)  # starts at the fix (0)
+    dp, dv = np.array([0.1, -0.2, 0.3]), np.array([0.05, 0.02, -0.04])
+    meas[0:3], meas[3:6] = dp, dv  # a new GPS sample
+    navigation_update(meas, state, 0, prm, 1, 0.005, 9.81)
+    for i in range(3):
+        want = L[i] @ np.array([dp[i], dv[i]])
+        np.testing.assert_allclose([state[i], state[3 + i]], want, rtol=1e-9, atol=1e-15)
