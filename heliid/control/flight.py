@@ -132,7 +132,7 @@ SF_PARAMS, SF_NPARAMS = _layout([
 SF_LOG = ["phi_out", "theta_out", "psi_out", "delta_col", "e_x", "e_y", "e_z", "tau_x", "tau_y", "tau_z",
           "bound_violations", "first_violation_t", "a_s_est", "b_s_est", "yaw_int_est", "engaged", "tau0_raised"]
 SF_STATE, SF_NSTATE = _layout([(n, 1) for n in SF_LOG] + [("integ", 3), ("t0", 1), ("tau0", 3), ("xhat", NX),
-                                                           ("gcol", 1), ("sat", 1),
+                                                           ("gcol", 1), ("sat", 1), ("spec_hold", 1),
                                                            ("nav", 6), ("gps_last", 6), ("nav_init", 1)])
 _P = SF_PARAMS
 _S = SF_STATE
@@ -145,6 +145,7 @@ P_STRIM, P_ZCOL, P_H, P_SKID, P_GDROP, P_GTAU = _P["spec_trim"], _P["z_col"], _P
     _P["gcol_drop"], _P["gcol_tau"]
 S_VIOL, S_FIRST, S_ENG, S_T0R = _S["bound_violations"], _S["first_violation_t"], _S["engaged"], _S["tau0_raised"]
 S_INT, S_T0, S_TAU0, S_XH, S_GCOL, S_SAT = _S["integ"], _S["t0"], _S["tau0"], _S["xhat"], _S["gcol"], _S["sat"]
+S_SPEC_HOLD = _S["spec_hold"]
 P_NAVL, S_NAV = _P["nav_L"], _S["nav"]
 # navigation_update keeps its filter in nav, gps_last, nav_init: one block of NAV_STATE_SIZE
 assert _S["nav_init"] + 1 - S_NAV == NAV_STATE_SIZE and _S["gps_last"] == S_NAV + 6
@@ -156,19 +157,24 @@ def _wrap(a):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _ground_ease(t, ref, state, prm, s_gcol, p_skid, p_gdrop, p_gtau, h):  # pragma: no cover - compiled
-    on_ground = -ref[2] <= prm[p_skid] + 0.005
+def _ease_collective(on_ground, state, prm, s_gcol, p_gdrop, p_gtau, h):  # pragma: no cover - compiled
     target = prm[p_gdrop] if on_ground else 0.0
     state[s_gcol] += (target - state[s_gcol]) * min(h / prm[p_gtau], 1.0)
+
+
+@njit(cache=True)
+def _ground_ease(t, ref, state, prm, s_gcol, p_skid, p_gdrop, p_gtau, h):  # pragma: no cover - compiled
+    on_ground = -ref[2] <= prm[p_skid] + 0.005  # the reference alone (the PID baseline)
+    _ease_collective(on_ground, state, prm, s_gcol, p_gdrop, p_gtau, h)
     return on_ground
 
 
 @njit(STEP_SIGNATURE, cache=True)
 def state_feedback_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - compiled
     h = prm[P_H]
-    on_ground = _ground_ease(t, ref, state, prm, S_GCOL, P_SKID, P_GDROP, P_GTAU, h)
     psi = meas[8]
     navigation_update(meas, state, S_NAV, prm, P_NAVL, h, prm[P_G])
+    on_ground = _ground_ease(t, ref, state, prm, S_GCOL, P_SKID, P_GDROP, P_GTAU, h)
     err_p = np.empty(3)
     err_v = np.empty(3)
     acc = np.empty(3)
@@ -184,7 +190,10 @@ def state_feedback_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - 
             state[S_INT + i] *= max(1.0 - h / 0.5, 0.0)
         att[0] = 0.0
         att[1] = 0.0
-        att[2] = prm[P_STRIM]
+        # bumpless hand-over to the ground ease: keep the specific force the outer loop last asked for (trim
+        # before the first take-off). Stepping back to trim here, with the skids still ~6 cm up inside ground
+        # effect, ballooned the helicopter ~10 cm before it dropped (0.54 m/s on the demo's seed)
+        att[2] = state[S_SPEC_HOLD] if state[S_SPEC_HOLD] != 0.0 else prm[P_STRIM]
     else:
         if state[S_ENG] == 0.0:  # engage: choose tau_i0 so that eq. 28 holds at this instant
             state[S_ENG] = 1.0
@@ -212,6 +221,7 @@ def state_feedback_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - 
                 state[S_FIRST] = t
         sat = attitude_from_force(f, prm[P_TILT], prm[P_SMIN], prm[P_SMAX], att)
         state[S_SAT] = 1.0 if sat else 0.0
+        state[S_SPEC_HOLD] = att[2]
         for i in range(3):
             state[4 + i] = e[i]
             state[7 + i] = tau[i]

@@ -84,6 +84,18 @@ def test_takeoff_and_landing(kind):
     turned = (t > 24.0) & (t < 30.0)  # hover after the turn, before the landing starts
     assert np.abs(tr["psi"].to_numpy()[turned] - np.radians(273.5 - 360)).max() < 0.1  # turned to 273.5 deg
     assert h[-1] < 0.21  # landed again (standing on the skids, CG 0.20 m above ground)
+    if kind != "pid":
+        # the outer loop hands over to the ground ease bumplessly where the reference reaches the ground (the
+        # skids still 5 cm up): no climb after it, and a gentle touchdown (measured 0.12-0.13 m/s). Stepping the
+        # collective back to trim there ballooned the helicopter (here +1.3 cm and 0.24 m/s; on the demo's
+        # paper scenario +10 cm and 0.54 m/s)
+        ref_h = -r.tables["controller"]["ref_pos_d"].to_numpy()
+        ct_t = r.tables["controller"]["time"].to_numpy()
+        t_ref_down = ct_t[np.flatnonzero((ref_h <= p.skid_height + 0.005) & (ct_t > 20.0))[0]]
+        after = t >= t_ref_down
+        assert h[after].max() - h[after][0] < 0.01, h[after].max() - h[after][0]
+        k = np.flatnonzero(after & (h <= p.skid_height + 0.01))[0]
+        assert tr["vel_d"].to_numpy()[k] < 0.2, tr["vel_d"].to_numpy()[k]
 
 
 def test_navigation_filter_does_not_step_the_funnel_at_each_gps_fix(physical_model):
