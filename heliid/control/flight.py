@@ -157,24 +157,19 @@ def _wrap(a):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _ease_collective(on_ground, state, prm, s_gcol, p_gdrop, p_gtau, h):  # pragma: no cover - compiled
+def _ground_ease(t, ref, state, prm, s_gcol, p_skid, p_gdrop, p_gtau, h):  # pragma: no cover - compiled
+    on_ground = -ref[2] <= prm[p_skid] + 0.005
     target = prm[p_gdrop] if on_ground else 0.0
     state[s_gcol] += (target - state[s_gcol]) * min(h / prm[p_gtau], 1.0)
-
-
-@njit(cache=True)
-def _ground_ease(t, ref, state, prm, s_gcol, p_skid, p_gdrop, p_gtau, h):  # pragma: no cover - compiled
-    on_ground = -ref[2] <= prm[p_skid] + 0.005  # the reference alone (the PID baseline)
-    _ease_collective(on_ground, state, prm, s_gcol, p_gdrop, p_gtau, h)
     return on_ground
 
 
 @njit(STEP_SIGNATURE, cache=True)
 def state_feedback_step(t, meas, ref, state, prm, u_out):  # pragma: no cover - compiled
     h = prm[P_H]
+    on_ground = _ground_ease(t, ref, state, prm, S_GCOL, P_SKID, P_GDROP, P_GTAU, h)
     psi = meas[8]
     navigation_update(meas, state, S_NAV, prm, P_NAVL, h, prm[P_G])
-    on_ground = _ground_ease(t, ref, state, prm, S_GCOL, P_SKID, P_GDROP, P_GTAU, h)
     err_p = np.empty(3)
     err_v = np.empty(3)
     acc = np.empty(3)

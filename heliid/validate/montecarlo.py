@@ -26,7 +26,8 @@ PERTURBATION: dict[str, float] = {
     "l_hg": 0.08, "S_fx": 0.30, "S_fy": 0.30, "S_fz": 0.30, "ge_scale": 0.20,
 }
 SUMMARY_METRICS = ("pos_h_rms_cm", "pos_h_max_cm", "pos_v_rms_cm", "phi_err_rms_deg", "theta_err_rms_deg",
-                   "psi_err_rms_deg", "phi_err_peak_deg", "theta_err_peak_deg", "saturation_s")
+                   "psi_err_rms_deg", "phi_err_peak_deg", "theta_err_peak_deg", "saturation_s",
+                   "bounds_true_max_abs_e")  # the last: the true state's funnel peak (state-feedback controllers)
 
 _CACHE: dict[str, Any] = {}
 

@@ -183,3 +183,21 @@ def test_trim_offsets_and_slopes_read_alike_from_path_design_and_loaded_controll
         assert outer_slopes(spec) == pytest.approx(d["outer"]["m"]), type(spec)
     for spec in (paths["pid"], load_controller(paths["pid"]), "stabilizer"):
         assert command_offsets(spec) == {} and outer_slopes(spec) is None, spec
+
+
+def test_monte_carlo_rows_carry_the_true_state_funnel_peak(designs):
+    """The campaign's per-flight row (and its summary) holds the true state's largest |e_i| for a state-feedback
+    controller, NaN for the PID baseline (no funnel)."""
+    from heliid.validate.campaign import run_campaign
+    from heliid.validate.montecarlo import fly_cases, make_cases, summarize_campaign
+
+    _, paths = designs
+    cases = make_cases({"hinf": str(paths["hinf_ppc"]), "pid": str(paths["pid"])}, "one_minus_cos_gust", 2, seed=3,
+                       duration_s=6.0, n_seeds=1)
+    rows = run_campaign(cases, fly_cases, batched=True)
+    hinf, pid = rows[rows["controller"] == "hinf"], rows[rows["controller"] == "pid"]
+    assert len(hinf) == 2 and not hinf["failed"].any()
+    assert np.all((hinf["bounds_true_max_abs_e"] > 0.0) & (hinf["bounds_true_max_abs_e"] < 5.0))
+    assert pid["bounds_true_max_abs_e"].isna().all()
+    summary = summarize_campaign(rows)
+    assert "bounds_true_max_abs_e" in summary["hinf"] and "bounds_true_max_abs_e" not in summary["pid"]
