@@ -44,9 +44,10 @@ DEFAULT_OBSERVER = {"gust_m_s": 1.0, "flap_rad": 0.005, "yaw_int_rad": 1e-4, "ra
 #: density per NED axis, m/s^2/sqrt(Hz). The simulator's stabilizer keeps DEFAULT_NAVIGATION's 0.3 for every
 #: axis, far above what its IMU gives (0.05 m/s^2 white at 200 Hz is 0.0035, the 0.1 deg attitude error tilts
 #: gravity by 0.017 m/s^2, plus a 0.02 m/s^2 bias the filter does not estimate): with 0.3 the filter follows
-#: each 10 Hz RTK fix (velocity gain 0.81 per fix), which steps e_i (eq. 26) by up to 0.3 of the funnel. Paper
+#: each 10 Hz RTK fix (velocity gain 0.81 per fix), which steps e_i (eq. 26) at every fix: by up to 0.3 of
+#: the funnel in the paper scenario's hover, 0.61 in tests/control/test_flight.py's fan-gust hover. Paper
 #: scenario, 20-min hover, H-inf on the demo's model, seeds 0-4 and 7: 0.3 everywhere left the controller's
-#: own funnel on 4 of 6 seeds (52 clamped steps; the true state 1.9 s outside in all), 0.05 / 0.05 / 0.03 on
+#: own funnel on 4 of 6 seeds (52 clamped steps; the true state 1.9 s outside, summed), 0.05 / 0.05 / 0.03 on
 #: none (0.5 s); height RMS 3.03 -> 3.24 cm, horizontal 5.79 -> 6.10 cm, roll error 0.42 -> 0.32 deg.
 #: Lower (0.01) lets the unestimated bias through (height RMS up to 4.8 cm on one seed).
 CONTROLLER_NAVIGATION = {**DEFAULT_NAVIGATION, "accel_psd_m_s2": [0.05, 0.05, 0.03]}
